@@ -1,0 +1,1 @@
+"""bite_transfer_control: see the package README."""

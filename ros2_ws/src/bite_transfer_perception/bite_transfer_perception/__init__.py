@@ -1,0 +1,1 @@
+"""bite_transfer_perception: see the package README."""

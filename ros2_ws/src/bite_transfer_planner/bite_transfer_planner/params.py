@@ -1,0 +1,98 @@
+"""All planner parameters in one dataclass, defaults from the paper's Table II.
+
+Table II (Appendix B, "Key Parameter Choices"):
+    N = 150 feasible goal samples, K = 15 clusters, n = 3 (efficiency root, Eq. 9),
+    alpha = 1.0, r_up = 1.5, r_down = r_side = 1.0 (comfort shape, Eq. 12),
+    beta_E = 1 (goal efficiency, Eq. 11/15), beta_C = 10 (goal comfort, Eq. 13/15),
+    gamma_C = 10 (edge comfort, Eq. 12/14).
+
+Values that the paper does not give (D_g bounds, ray grid extent, budgets) are
+our choices and documented per field.  Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    # --- Table II -----------------------------------------------------------------
+    n_samples: int = 150          # N: feasible goals to collect before clustering
+    n_clusters: int = 15          # K: k-medoids clusters (goal trees)
+    efficiency_root: float = 3.0  # n in J_E = (V_f / V_i)^(1/n)  (Eq. 9)
+    alpha: float = 1.0            # comfort steepness (Eq. 12)
+    r_up: float = 1.5             # Sigma entry for offsets above the mouth (y > 0)
+    r_down: float = 1.0           # Sigma entry for offsets below the mouth (y < 0)
+    r_side: float = 1.0           # Sigma entry for lateral offsets (x)
+    beta_e: float = 1.0           # goal efficiency weight (Eq. 11, 15)
+    beta_c: float = 10.0          # goal comfort weight (Eq. 13, 15)
+    gamma_c: float = 10.0         # edge comfort weight (Eq. 12, 14)
+
+    # --- comfort ray grid (Eq. 13) -------------------------------------------------
+    ray_grid_n: int = 16          # rays along mouth x
+    ray_grid_m: int = 16          # rays along mouth y
+    ray_grid_extent: float = 0.30  # [m] side length of the square grid on the face plane
+    ray_z_max: float = 0.60       # [m] rays go from z = 0 to z = z_max along +z (mouth axis)
+    comfort_z_min: float = 0.005  # [m] z is clamped to this in Eq. 12 (the cost is 0/0 at z = 0)
+
+    # --- goal distribution D_g (Section III-B, Appendix A) -------------------------
+    cap_half_angle: float = math.radians(45.0)  # [rad] fork axis within this cone about -z_mouth
+    offset_min: tuple = (-0.01, -0.01, -0.05)   # [m] food centre offset from mouth centre (mouth frame)
+    offset_max: tuple = (0.01, 0.01, 0.03)      # [m]
+    widen_with_bbox: bool = True                # widen offsets by the food's bounding box (App. A)
+    widen_fraction: float = 0.5                 # fraction of the half-extent added on each side
+
+    # --- sampler budgets ------------------------------------------------------------
+    batch_size: int = 512         # B: poses per projection batch (Algorithm 1)
+    max_candidates: int = 200_000  # candidate budget; stop with a reason when exceeded
+    sampling_timeout: float = 5.0  # [s] time budget for sampling
+
+    # --- mouth model (elliptical tube) ---------------------------------------------
+    mouth_width: float = 0.055    # [m] d_m along mouth x (full axis)
+    mouth_height: float = 0.045   # [m] d_m along mouth y (full axis)
+    mouth_depth: float = 0.06     # [m] tube depth behind the face plane
+
+    # --- pose metric ------------------------------------------------------------------
+    rotation_weight: float = 0.05  # [m/rad] weight of the rotation angle in the pose metric
+
+    # --- multi-bite / fixed pose ---------------------------------------------------------
+    min_remaining_fraction: float = 0.1  # stop multi-bite when V_left / V_0 below this
+    max_bites: int = 5
+
+    extra: dict = field(default_factory=dict, compare=False)  # free-form, never used by the library
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name == "extra":
+                continue
+            v = getattr(self, f.name)
+            vals = v if isinstance(v, tuple) else (v,)
+            for x in vals:
+                if isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isfinite(x):
+                    raise ValueError(f"{f.name}: must be finite, got {v!r}")
+        positive = ["n_samples", "n_clusters", "efficiency_root", "alpha", "r_up", "r_down", "r_side",
+                    "ray_grid_n", "ray_grid_m", "ray_grid_extent", "ray_z_max", "comfort_z_min",
+                    "batch_size", "max_candidates", "sampling_timeout", "mouth_width",
+                    "mouth_height", "mouth_depth", "max_bites"]
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
+        for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
+                     "min_remaining_fraction"]:
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
+        if not 0.0 < self.cap_half_angle <= math.pi / 2:
+            raise ValueError(f"cap_half_angle: must be in (0, pi/2], got {self.cap_half_angle!r}")
+        lo, hi = np.asarray(self.offset_min, float), np.asarray(self.offset_max, float)
+        if lo.shape != (3,) or hi.shape != (3,) or np.any(lo > hi):
+            raise ValueError("offset_min/offset_max: need 3 values each with offset_min <= offset_max")
+        if self.n_clusters > self.n_samples:
+            raise ValueError(f"n_clusters: {self.n_clusters} exceeds n_samples {self.n_samples}")
+
+    def with_(self, **changes) -> PlannerParams:
+        """A copy with ``changes`` applied (validated)."""
+        return replace(self, **changes)

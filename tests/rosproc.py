@@ -1,0 +1,54 @@
+"""Helpers for multi-process ROS tests: start processes, always clean them up."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@contextmanager
+def process(argv: list[str], env: dict | None = None, startup: float = 0.0):
+    """Run ``argv`` in its own process group; on exit, SIGINT, then SIGKILL the group.
+
+    Yields the Popen (stdout and stderr merged, text mode). The process is cleaned up
+    even when the body raises (a failing assertion).
+    """
+    full_env = dict(os.environ)
+    full_env.update(env or {})
+    full_env["PYTHONUNBUFFERED"] = "1"
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=full_env, start_new_session=True)
+    try:
+        if startup:
+            time.sleep(startup)
+        yield proc
+    finally:
+        stop(proc)
+
+
+def stop(proc: subprocess.Popen, timeout: float = 5.0) -> str:
+    """Stop ``proc`` and its group; return what it printed."""
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGINT)
+            proc.wait(timeout=timeout)
+        except (subprocess.TimeoutExpired, ProcessLookupError):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(timeout=timeout)
+    out = proc.stdout.read() if proc.stdout else ""
+    if proc.stdout:
+        proc.stdout.close()
+    return out
+
+
+def python_script(path: str, *args: str) -> list[str]:
+    return [sys.executable, path, *args]
