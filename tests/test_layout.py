@@ -6,7 +6,6 @@ import os
 import pytest
 from ament_index_python.packages import get_package_share_directory
 from catkin_pkg.package import parse_package
-
 from rosproc import ROOT
 
 SRC = os.path.join(ROOT, "ros2_ws", "src")
