@@ -40,9 +40,14 @@ class PlannerParams:
     comfort_z_min: float = 0.005  # [m] z is clamped to this in Eq. 12 (the cost is 0/0 at z = 0)
 
     # --- goal distribution D_g (Section III-B, Appendix A) -------------------------
-    cap_half_angle: float = math.radians(45.0)  # [rad] fork axis within this cone about -z_mouth
+    # [rad] fork axis within this cone about -z_mouth. 90 deg = tines parallel to the face; past
+    # that the fork points back at the robot, which the paper excludes as unsafe (Section III-B).
+    cap_half_angle: float = math.radians(75.0)
     offset_min: tuple = (-0.01, -0.01, -0.05)   # [m] food centre offset from mouth centre (mouth frame)
-    offset_max: tuple = (0.01, 0.01, 0.03)      # [m]
+    offset_max: tuple = (0.01, 0.01, 0.01)      # [m]
+    # C2 (Eq. 4), "near the mouth opening": at least this fraction of the food volume must be
+    # past the face plane at a goal, so that a bite is possible at all.
+    min_inside_fraction: float = 0.1
     widen_with_bbox: bool = True                # widen offsets by the food's bounding box (App. A)
     widen_fraction: float = 0.5                 # fraction of the half-extent added on each side
 
@@ -82,11 +87,13 @@ class PlannerParams:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
-                     "min_remaining_fraction"]:
+                     "min_remaining_fraction", "min_inside_fraction"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:
             raise ValueError(f"cap_half_angle: must be in (0, pi/2], got {self.cap_half_angle!r}")
+        if self.min_inside_fraction >= 1.0:
+            raise ValueError(f"min_inside_fraction: must be below 1, got {self.min_inside_fraction!r}")
         lo, hi = np.asarray(self.offset_min, float), np.asarray(self.offset_max, float)
         if lo.shape != (3,) or hi.shape != (3,) or np.any(lo > hi):
             raise ValueError("offset_min/offset_max: need 3 values each with offset_min <= offset_max")

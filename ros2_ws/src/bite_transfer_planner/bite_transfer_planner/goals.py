@@ -1,0 +1,114 @@
+"""Goal generation: sample D_g with the projection check, cluster, check the medoids exactly,
+and score them (Section III-B, Algorithm 1, Appendix A; costs Eq. 9 and Eq. 13).
+
+    samples  = Algorithm 1 (projection check incl. the fork and hand, C0 + C1)   sampling.py
+    medoids  = k-medoids of the samples in the pose metric                         clustering.py
+    goals    = medoids that pass the exact check: IK reachable, C0/C1 with fcl      scene.py
+    costs    = J_E (exact clipped volume) and J_C (16 x 16 rays) at each goal       costs/
+
+The result feeds the h-BiRRT (one goal tree per goal) and the ``bite-transfer sample`` CLI.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bite_transfer_planner.clustering import ClusteringResult, cluster_goals
+from bite_transfer_planner.costs.comfort import ComfortEvaluator
+from bite_transfer_planner.costs.efficiency import efficiency_cost
+from bite_transfer_planner.sampling import SamplingResult, sample_feasible_goals
+from bite_transfer_planner.scene import GoalCheck, Scene
+
+
+@dataclass
+class Goal:
+    """A checked goal: T_mouth_food (4, 4), IK solution q (7,) [rad], J_C and J_E at it,
+    and its index in the samples."""
+
+    T_mouth_food: np.ndarray
+    q: np.ndarray
+    comfort: float
+    efficiency: float
+    sample_index: int
+
+
+@dataclass
+class GoalSet:
+    """Everything goal generation produced, with timings [s]."""
+
+    sampling: SamplingResult
+    clustering: ClusteringResult | None
+    checks: list[GoalCheck]
+    goals: list[Goal]
+    timings: dict = field(default_factory=dict)
+    reason: str = "ok"
+
+    @property
+    def medoids(self) -> np.ndarray:
+        """(K, 4, 4) medoid poses (before the exact check)."""
+        if self.clustering is None:
+            return np.zeros((0, 4, 4))
+        return self.sampling.goals[self.clustering.medoid_indices]
+
+
+class ComfortCache:
+    """One ComfortEvaluator per scene (it owns pybullet bodies in the scene's client)."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.evaluator = ComfortEvaluator(scene.robot, scene.food.vertices, scene.food.faces,
+                                          scene.T_base_mouth, scene.params)
+
+    def cost(self, T_mouth_food: np.ndarray, q: np.ndarray) -> float:
+        return float(self.evaluator.cost(T_mouth_food, q))
+
+    def close(self) -> None:
+        self.evaluator.remove()
+
+
+def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
+               q_seed: np.ndarray | None = None) -> GoalSet:
+    """Sample, cluster and check goals for ``scene`` (deterministic for a seed).
+
+    ``comfort``: reuse an evaluator across calls (created and closed here if None).
+    Returns a GoalSet whose ``reason`` says why there are no goals when there are none.
+    """
+    params = scene.params
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    samples = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params, rng,
+                                    check=scene.goal_batch_check)
+    t1 = time.perf_counter()
+    timings = {"sampling": t1 - t0}
+    if samples.n_goals == 0:
+        timings.update(clustering=0.0, checking=0.0, costs=0.0)
+        return GoalSet(samples, None, [], [], timings,
+                       f"no feasible goal among {samples.n_candidates} candidates ({samples.reason})")
+    clusters = cluster_goals(samples.goals, params.n_clusters, params.rotation_weight, seed)
+    t2 = time.perf_counter()
+    timings["clustering"] = t2 - t1
+    checks = [scene.exact_goal_check(samples.goals[i], q_seed) for i in clusters.medoid_indices]
+    t3 = time.perf_counter()
+    timings["checking"] = t3 - t2
+    passed = [(i, c) for i, c in zip(clusters.medoid_indices, checks) if c.ok]
+    own = comfort is None
+    comfort = comfort or ComfortCache(scene)
+    try:
+        goals = []
+        if passed:
+            poses = samples.goals[[i for i, _ in passed]]
+            eff = efficiency_cost(scene.food, poses, params.efficiency_root)
+            for (i, c), t, e in zip(passed, poses, np.atleast_1d(eff)):
+                goals.append(Goal(t, c.q, comfort.cost(t, c.q), float(e), int(i)))
+    finally:
+        if own:
+            comfort.close()
+    timings["costs"] = time.perf_counter() - t3
+    reason = "ok"
+    if not goals:
+        reasons = sorted({c.reason for c in checks})
+        reason = f"no medoid passed the exact check: {'; '.join(reasons)}"
+    return GoalSet(samples, clusters, checks, goals, timings, reason)
