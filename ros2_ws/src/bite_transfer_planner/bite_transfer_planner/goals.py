@@ -70,17 +70,19 @@ class ComfortCache:
 
 
 def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
-               q_seed: np.ndarray | None = None) -> GoalSet:
+               q_seed: np.ndarray | None = None, distribution=None) -> GoalSet:
     """Sample, cluster and check goals for ``scene`` (deterministic for a seed).
 
-    ``comfort``: reuse an evaluator across calls (created and closed here if None).
+    ``comfort``: reuse an evaluator across calls (created and closed here if None);
+    ``q_seed``: IK seed for the goals (the start joints); ``distribution``: replaces D_g
+    (an object with ``sample(n, rng, T_fork_food)``, e.g. the fixed-pose baseline's).
     Returns a GoalSet whose ``reason`` says why there are no goals when there are none.
     """
     params = scene.params
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     samples = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params, rng,
-                                    check=scene.goal_batch_check)
+                                    check=scene.goal_batch_check, distribution=distribution)
     t1 = time.perf_counter()
     timings = {"sampling": t1 - t0}
     if samples.n_goals == 0:

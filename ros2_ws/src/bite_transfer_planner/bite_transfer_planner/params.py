@@ -64,6 +64,24 @@ class PlannerParams:
     # --- pose metric ------------------------------------------------------------------
     rotation_weight: float = 0.05  # [m/rad] weight of the rotation angle in the pose metric
 
+    # --- h-BiRRT (Algorithm 2, Appendix B) --------------------------------------------------
+    rrt_step: float = 0.05          # [m, pose metric] extension step between tree nodes
+    rrt_knn: int = 5                # k nearest nodes among which the quality m_q (Eq. 16) picks
+    rrt_quality_floor: float = 0.1  # lowest selection weight of a node (keeps exploring)
+    rrt_max_iterations: int = 4000  # iteration budget over all goal trees
+    rrt_timeout: float = 5.0        # [s] planning time budget (sampling and clustering excluded)
+    rrt_connect_steps: int = 60     # greedy connect: at most this many steps per attempt
+    rrt_sample_margin: float = 0.08  # [m] random samples in the start-goals box grown by this
+    edge_resolution: float = 0.005  # [m, pose metric] collision checks along an edge
+    max_joint_step: float = 0.6     # [rad] IK continuity: largest joint change on one edge
+    rrt_goal_attempts: int = 60    # iterations spent on one goal tree before it counts as unreachable
+    link_check_step: float = 0.1    # [rad] joint interpolation step of the link (C1) check
+    shortcut_iterations: int = 12   # shortcut smoothing attempts per path
+    smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
+    max_linear_speed: float = 0.10  # [m/s] trajectory timing: fork_tip speed bound
+    max_angular_speed: float = 0.5  # [rad/s] trajectory timing: fork_tip rotation speed bound
+    max_joint_speed: float = 0.6    # [rad/s] trajectory timing: joint speed bound
+
     # --- multi-bite / fixed pose ---------------------------------------------------------
     min_remaining_fraction: float = 0.1  # stop multi-bite when V_left / V_0 below this
     max_bites: int = 5
@@ -82,12 +100,16 @@ class PlannerParams:
         positive = ["n_samples", "n_clusters", "efficiency_root", "alpha", "r_up", "r_down", "r_side",
                     "ray_grid_n", "ray_grid_m", "ray_grid_extent", "ray_z_max", "comfort_z_min",
                     "batch_size", "max_candidates", "sampling_timeout", "mouth_width",
-                    "mouth_height", "mouth_depth", "max_bites"]
+                    "mouth_height", "mouth_depth", "max_bites", "rrt_step", "rrt_knn",
+                    "rrt_max_iterations", "rrt_goal_attempts", "rrt_timeout", "rrt_connect_steps", "edge_resolution",
+                    "max_joint_step", "link_check_step", "max_linear_speed", "max_angular_speed",
+                    "max_joint_speed"]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
-                     "min_remaining_fraction", "min_inside_fraction"]:
+                     "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
+                     "rrt_sample_margin", "shortcut_iterations", "smooth_best"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -34,7 +34,6 @@ from bite_transfer_planner.sampling import exact_check, projection_check, valida
 from bite_transfer_planner.transforms import axis_angle_to_matrix, invert_transform, make_transform
 
 PRESETS = ("vertical", "horizontal", "roll-pitch", "yaw")
-TINE_PIERCE_DEPTH = 0.015  # [m] how far the tines go into the food
 
 
 def _rot(axis, deg: float) -> np.ndarray:
@@ -44,36 +43,50 @@ def _rot(axis, deg: float) -> np.ndarray:
 def pose_on_fork_preset(name: str, food: FoodModel) -> np.ndarray:
     """T_fork_food (4, 4) of a preset; the food's long axis is its z axis (geometry/foods.py).
 
-    * ``vertical``: long axis along the tines (fork +z); skewered at its end, so the food
-      sticks out TINE_PIERCE_DEPTH short of its half length beyond the tips.
-    * ``horizontal``: long axis across the tines (fork x), skewered through its middle, the
-      tines' tips 3 mm short of the far side.
+    The user study's carrot poses (Appendix "User Study"), with the fork's tines along +z,
+    its flat side spanning x (the four tines are side by side along x) and y normal to it;
+    with the fork held tines-forward and flat, x is left-right and y up-down:
+
+    * ``vertical``: "along the up-down axis, perpendicular to the fork": long axis along fork y,
+      skewered through its middle, the tips 3 mm short of the far side.
+    * ``horizontal``: "along the left-right axis, perpendicular to the fork": long axis along
+      fork x, skewered through its middle.
     * ``roll-pitch``: the horizontal pose rolled 30 deg about the tines (fork z) and pitched up
-      30 deg about fork y ("roll left, pitch up").
-    * ``yaw``: the long axis in the fork's x-z plane, 45 deg between across and along the tines
-      ("yaw left, forward"), skewered a quarter of its length from its centre.
+      30 deg about fork y ("a roll angle left and pitch angle up").
+    * ``yaw``: the horizontal pose rotated 45 deg about the up-down axis (fork y), so the long
+      axis points forward-left, skewered a quarter of its length from its centre.
     """
     ext = food.extents  # along food x, y, z
     half_len = ext[2] / 2.0
+    through = np.array([0.0, 0.0, -ext[0] / 2.0 + 0.003])  # centre: tips 3 mm short of the far side
+    # food z -> fork x; food x -> fork z; food y -> fork -y (right-handed)
+    horizontal = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
     if name == "vertical":
-        r = np.eye(3)
-        t = np.array([0.0, 0.0, half_len - TINE_PIERCE_DEPTH])
-    elif name in ("horizontal", "roll-pitch"):
-        # food z -> fork x, food x -> fork z (right-handed: food y -> fork -y)
-        r = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
-        t = np.array([0.0, 0.0, -ext[0] / 2.0 + 0.003])
-        if name == "roll-pitch":
-            turn = _rot([0, 0, 1], 30.0) @ _rot([0, 1, 0], -30.0)
-            r = turn @ r
-            t = turn @ t
+        # food z -> fork y; food x -> fork x; food y -> fork -z
+        r = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+        t = through
+    elif name == "horizontal":
+        r, t = horizontal, through
+    elif name == "roll-pitch":
+        turn = _rot([0, 0, 1], 30.0) @ _rot([0, 1, 0], -30.0)
+        r, t = turn @ horizontal, turn @ through
     elif name == "yaw":
-        horizontal = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
         r = _rot([0, 1, 0], -45.0) @ horizontal
-        axis = r[:, 2]
-        t = np.array([0.0, 0.0, -ext[0] / 2.0 + 0.003]) + axis * (half_len / 2.0)
+        t = through + r[:, 2] * (half_len / 2.0)
     else:
         raise ValueError(f"preset: unknown '{name}', expected one of {', '.join(PRESETS)}")
     return make_transform(r, t)
+
+
+def _farthest_points(points: np.ndarray, k: int) -> np.ndarray:
+    """k of the (V, 3) points by farthest-point sampling from the one farthest from the centroid."""
+    pts = np.asarray(points, float)
+    chosen = [int(np.argmax(np.linalg.norm(pts - pts.mean(axis=0), axis=1)))]
+    dist = np.linalg.norm(pts - pts[chosen[0]], axis=1)
+    for _ in range(min(k, len(pts)) - 1):
+        chosen.append(int(np.argmax(dist)))
+        dist = np.minimum(dist, np.linalg.norm(pts - pts[chosen[-1]], axis=1))
+    return pts[chosen]
 
 
 @dataclass
@@ -113,6 +126,7 @@ class Scene:
             (fork.vertices @ self.T_food_fork[:3, :3].T + self.T_food_fork[:3, 3], fork.edges_unique),
             (hand.vertices @ self.T_food_fork[:3, :3].T + self.T_food_fork[:3, 3], hand.edges_unique),
         ]
+        self._probe_vertices = _farthest_points(self.food.vertices, 8)
         self._attached_spheres = []
         for v, _ in self.attached:
             centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
@@ -140,12 +154,21 @@ class Scene:
         """The Panda+fork kinematics (created on first use: it opens a pybullet client)."""
         if self._robot is None:
             self._robot = PandaFork()
+            self._owns_robot = True
         return self._robot
 
-    def close(self) -> None:
-        if self._robot is not None:
+    def use_robot(self, robot: PandaFork) -> None:
+        """Share an existing PandaFork (e.g. a BitePlanner's); ``close()`` leaves it open."""
+        if self._robot is not None and getattr(self, "_owns_robot", False) and self._robot is not robot:
             self._robot.close()
-            self._robot = None
+        self._robot = robot
+        self._owns_robot = False
+
+    def close(self) -> None:
+        """Close the robot's pybullet client if this scene created it."""
+        if self._robot is not None and getattr(self, "_owns_robot", False):
+            self._robot.close()
+        self._robot = None
 
     # --- frames --------------------------------------------------------------------------
     def base_forktip(self, T_mouth_food: np.ndarray) -> np.ndarray:
@@ -170,7 +193,13 @@ class Scene:
         survivors of the previous one, and an attached body whose bounding sphere lies wholly
         in front of the face plane passes without touching its vertices."""
         t = np.asarray(T_mouth_food, float)
-        ok = projection_check(mouth, vertices, edges, t)
+        # Stage 0, a necessary condition: a few extreme food vertices must not be in the face.
+        probes = t[:, None, :3, :3] @ self._probe_vertices[None, :, :, None]
+        probes = probes[..., 0] + t[:, None, :3, 3]
+        ok = ~np.any(mouth.colliding_points(probes), axis=1)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            ok[idx] = projection_check(mouth, vertices, edges, t[idx])
         need = self.params.min_inside_fraction
         if need > 0 and np.any(ok):
             outside = volume_outside(self.food.vertices, self.food.faces, t[ok])
@@ -186,8 +215,13 @@ class Scene:
         return ok
 
     # --- kinematics and exact checks -----------------------------------------------------
-    def ik(self, T_mouth_food: np.ndarray, q_seed: np.ndarray | None = None) -> IKResult:
-        """Joint angles that put the food at T_mouth_food (4, 4); ``success`` False if unreachable."""
+    def ik(self, T_mouth_food: np.ndarray, q_seed: np.ndarray | None = None, local: bool = False) -> IKResult:
+        """Joint angles that put the food at T_mouth_food (4, 4); ``success`` False if unreachable.
+
+        ``local``: only refine from ``q_seed`` (no restarts): a solution continuous with the
+        seed or none, which is what a motion planner's edge needs (and fails fast)."""
+        if local:
+            return self.robot.ik(self.base_forktip(T_mouth_food), q_seed, max_iters=8, n_restarts=-1)
         return self.robot.ik(self.base_forktip(T_mouth_food), q_seed)
 
     def robot_bodies(self, q: np.ndarray, include_hand: bool = True) -> list[tuple]:

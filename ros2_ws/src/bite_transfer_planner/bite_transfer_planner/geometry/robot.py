@@ -249,8 +249,9 @@ class PandaFork:
             q0 = self.home if q_seed is None else self._check_q(q_seed)
             e_pos, e_rot = self.pose_error(q0, t_target)
             return IKResult(q0.copy(), False, e_pos, e_rot)
-        seeds = [self.home if q_seed is None else self._check_q(q_seed), self.home]
-        seeds += list(self._restart_bank[:n_restarts])
+        seeds = [self.home if q_seed is None else self._check_q(q_seed)]
+        if n_restarts >= 0:  # n_restarts < 0: a local solve from q_seed only (planner edges)
+            seeds += [self.home] + list(self._restart_bank[:n_restarts])
         best = None
         for k, seed in enumerate(seeds):
             if k == 1 and q_seed is None:
