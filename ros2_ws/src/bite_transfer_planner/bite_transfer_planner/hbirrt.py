@@ -42,7 +42,6 @@ from bite_transfer_planner.planner import (
     PlanResult,
     Weights,
 )
-from bite_transfer_planner.sampling import projection_check
 from bite_transfer_planner.scene import Scene
 from bite_transfer_planner.transforms import make_transform, matrix_to_quat, quat_slerp, quat_to_matrix
 
@@ -169,13 +168,7 @@ class MotionChecker:
 
     def rigid_ok(self, poses: np.ndarray) -> bool:
         """Food, fork and hand at poses (B, 4, 4): C0 and C1 by projection, all must pass."""
-        s = self.scene
-        if not np.all(projection_check(s.mouth, s.food.vertices, s.food.edges, poses)):
-            return False
-        for v, e in s.attached:
-            if not np.all(projection_check(s.mouth, v, e, poses)):
-                return False
-        return True
+        return bool(np.all(self.scene.motion_batch_check(poses)))
 
     def links_ok(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
         """No non-hand link vertex behind the face plane along the joint interpolation."""
@@ -503,30 +496,41 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
 
 
 # ----------------------------------------------------------------------------- fixed pose
+FIXED_TILT_DEG = {"carrot": 45.0, "celery": 45.0, "cantaloupe": 45.0, "strawberry": 30.0}
+
+
 def fixed_food_rotation(food_type: str) -> np.ndarray:
     """The fixed final food orientation of the baseline (Section V-A, "Fixed Pose"), per food
-    type and independent of the pose on the fork and the size: the food's long axis (food +z;
-    the strawberry's tip) pointing straight into the mouth (-z_mouth), food x along mouth x.
-    Hard-coded like the paper's, inspired by the bite-transfer taxonomy of food manipulation."""
-    table = {
-        "carrot": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
-        "celery": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
-        "cantaloupe": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
-        "strawberry": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
-    }
-    return table.get(food_type, table["carrot"])
+    type and independent of the pose on the fork and the size (hard-coded like the paper's,
+    after the tilted-angled transfer of the food manipulation taxonomy): the food's long axis
+    (food +z; the strawberry's tip) points into the mouth, tilted FIXED_TILT_DEG from the
+    mouth axis toward mouth +x, in the mouth's horizontal plane.
+
+    Straight end-on (0 deg) is not used: with the food skewered across the tines, the fork and
+    the Panda hand would then lie in the face plane. The roll about the food's own axis is left
+    to the sampler (FixedOrientationDistribution): it does not change how a carrot, a celery
+    stick or a strawberry looks."""
+    tilt = math.radians(FIXED_TILT_DEG.get(food_type, 45.0))
+    s, c = math.sin(tilt), math.cos(tilt)
+    z = np.array([s, 0.0, -c])
+    x = np.array([0.0, 1.0, 0.0])
+    return np.column_stack([x, np.cross(z, x), z])
 
 
 @dataclass
 class FixedOrientationDistribution:
-    """Goals of the fixed-pose baseline: the fixed food rotation, food centre offsets from D_g."""
+    """Goals of the fixed-pose baseline: the fixed food rotation with a free roll about the
+    food's long axis, food centre offsets from D_g."""
 
     rotation: np.ndarray
     base: object
 
     def sample(self, n: int, rng: np.random.Generator, T_fork_food) -> np.ndarray:
+        from bite_transfer_planner.transforms import axis_angle_to_matrix
+
         offsets = self.base.sample_offsets(n, rng)
-        return make_transform(np.broadcast_to(self.rotation, (n, 3, 3)), offsets)
+        roll = axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), rng.uniform(-math.pi, math.pi, n))
+        return make_transform(self.rotation @ roll, offsets)
 
 
 def fixed_distribution(scene: Scene) -> FixedOrientationDistribution:

@@ -74,7 +74,7 @@ class PlannerParams:
     rrt_sample_margin: float = 0.08  # [m] random samples in the start-goals box grown by this
     edge_resolution: float = 0.005  # [m, pose metric] collision checks along an edge
     max_joint_step: float = 0.6     # [rad] IK continuity: largest joint change on one edge
-    rrt_goal_attempts: int = 60    # iterations spent on one goal tree before it counts as unreachable
+    rrt_goal_attempts: int = 40    # iterations spent on one goal tree before it counts as unreachable
     link_check_step: float = 0.1    # [rad] joint interpolation step of the link (C1) check
     shortcut_iterations: int = 12   # shortcut smoothing attempts per path
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)

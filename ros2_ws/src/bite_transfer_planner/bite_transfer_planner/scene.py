@@ -184,8 +184,14 @@ class Scene:
         return self.T_mouth_base @ self.robot.fk(q) @ self.T_fork_food
 
     # --- batched goal check (sampling) --------------------------------------------------
+    def motion_batch_check(self, T_mouth_food: np.ndarray) -> np.ndarray:
+        """C0 + C1 of the food, fork and hand at poses (B, 4, 4) (the planner's edges): the
+        goal check's cascade without C2."""
+        return self.goal_batch_check(self.mouth, self.food.vertices, self.food.edges, T_mouth_food,
+                                     require_inside=False)
+
     def goal_batch_check(self, mouth: MouthModel, vertices: np.ndarray, edges: np.ndarray,
-                         T_mouth_food: np.ndarray) -> np.ndarray:
+                         T_mouth_food: np.ndarray, require_inside: bool = True) -> np.ndarray:
         """The sampler's check (B,) bool for food poses T_mouth_food (B, 4, 4): Algorithm 1's
         projection for the food (C0; ``vertices``/``edges`` are the food's), C2 (at least
         ``min_inside_fraction`` of the food volume past the face plane), then C1 for the
@@ -200,7 +206,7 @@ class Scene:
         idx = np.flatnonzero(ok)
         if idx.size:
             ok[idx] = projection_check(mouth, vertices, edges, t[idx])
-        need = self.params.min_inside_fraction
+        need = self.params.min_inside_fraction if require_inside else 0.0
         if need > 0 and np.any(ok):
             outside = volume_outside(self.food.vertices, self.food.faces, t[ok])
             ok[ok] = np.atleast_1d(outside) <= (1.0 - need) * self.food.volume
@@ -221,7 +227,7 @@ class Scene:
         ``local``: only refine from ``q_seed`` (no restarts): a solution continuous with the
         seed or none, which is what a motion planner's edge needs (and fails fast)."""
         if local:
-            return self.robot.ik(self.base_forktip(T_mouth_food), q_seed, max_iters=8, n_restarts=-1)
+            return self.robot.ik(self.base_forktip(T_mouth_food), q_seed, max_iters=6, n_restarts=-1, n_null=0)
         return self.robot.ik(self.base_forktip(T_mouth_food), q_seed)
 
     def robot_bodies(self, q: np.ndarray, include_hand: bool = True) -> list[tuple]:
