@@ -4,6 +4,9 @@ Subcommands:
   run <package> <node> [args]   start a node (mirrors ``ros2 run``; see noderun.py)
   nodes [--all]                 list the workspace's nodes
   sample                        goal sampling + k-medoids + exact check + costs (goals.py)
+  plan                          the whole pipeline: goals + h-BiRRT (planner.py); --bites: multi-bite;
+                                --service: ask the running planner node instead
+  evaluate                      the paper's Table III and the trade-off sweep (evaluate.py)
 
 Exit codes: 0 success, 1 no result (e.g. zero feasible goals, with the reason on stderr),
 2 bad input (a ValueError naming the field) or an unknown package/node.
@@ -119,6 +122,117 @@ def cmd_sample(args) -> int:
     return 0
 
 
+def plan_json(plan) -> dict:
+    """A Plan as JSON: food poses (mouth frame), fork poses (base), joints, times, costs."""
+    from bite_transfer_planner.transforms import Pose
+
+    return {
+        "method": plan.method,
+        "food_poses": [Pose.from_matrix(t).to_dict() for t in plan.food_poses],
+        "fork_poses": [Pose.from_matrix(t).to_dict() for t in plan.fork_poses],
+        "joint_names": [f"panda_joint{i}" for i in range(1, 8)],
+        "joint_waypoints": plan.joints.tolist(),
+        "time_from_start": plan.times.tolist(),
+        "comfort_cost": plan.comfort_cost,
+        "efficiency_cost": plan.efficiency_cost,
+        "distance_cost": plan.distance_cost,
+        "path_cost": plan.path_cost,
+        "total_cost": plan.total_cost,
+    }
+
+
+def result_json(result) -> dict:
+    """Status, message, the plan, alternatives' costs and timings of a PlanResult."""
+    out = {"status": result.status, "message": result.message,
+           "timings": {k: float(v) for k, v in result.timings.items()}, "stats": result.stats}
+    if result.plan is not None:
+        out["plan"] = plan_json(result.plan)
+        out["alternatives"] = [{"comfort_cost": a.comfort_cost, "efficiency_cost": a.efficiency_cost,
+                                "distance_cost": a.distance_cost, "total_cost": a.total_cost,
+                                "food_poses": plan_json(a)["food_poses"]} for a in result.alternatives]
+    return out
+
+
+def _costs_line(plan) -> str:
+    return (f"J_C {plan.comfort_cost:.3f}  J_E {plan.efficiency_cost:.3f}  distance {plan.distance_cost:.3f} m  "
+            f"total {plan.total_cost:.3f}  ({len(plan.food_poses)} waypoints, {plan.times[-1]:.1f} s)")
+
+
+def cmd_plan(args) -> int:
+    from bite_transfer_planner.planner import METHODS, BitePlanner, Weights
+
+    if args.method not in METHODS:
+        raise ValueError(f"method: unknown '{args.method}', expected one of {', '.join(METHODS)}")
+    scene = build_scene(args)
+    if args.service:
+        from bite_transfer_planner.service_cli import call_plan_service
+
+        try:
+            return int(call_plan_service(args, scene, args.method, args.seed))
+        finally:
+            scene.close()
+    weights = Weights(args.beta_e, args.beta_c, args.gamma_c)
+    out = scene_json(scene, args)
+    with BitePlanner() as planner:
+        if args.bites:
+            from bite_transfer_planner.multibite import plan_bites
+
+            multi = plan_bites(planner, scene, args.method, weights, args.seed, max_bites=args.max_bites)
+            out["bites"] = []
+            for b in multi.bites:
+                entry = result_json(b.result)
+                entry["volume_before"] = b.volume_before
+                entry["volume_after"] = b.volume_after
+                entry["mesh_left"] = None if b.food_after is None else {
+                    "vertices": b.food_after.vertices.tolist(), "faces": b.food_after.faces.tolist(),
+                    "pose_on_fork": _pose_dict(b.T_fork_food_after)}
+                out["bites"].append(entry)
+            out["status"] = "SUCCESS" if multi.ok else multi.bites[-1].result.status
+            out["message"] = multi.reason
+            first = multi.bites[0].result
+            for b in multi.bites:
+                line = _costs_line(b.result.plan) if b.result.plan is not None else b.result.message
+                print(f"bite {b.index + 1}: {b.result.status}  {line}  "
+                      f"volume {b.volume_before * 1e6:.2f} -> {b.volume_after * 1e6:.2f} cm^3")
+            print(multi.reason)
+            ok = multi.ok
+            if args.png and ok:
+                from bite_transfer_planner.render import render_plan
+
+                render_plan(args.png, scene, first, title=f"{args.food}/{args.preset}, {args.method}: first bite")
+        else:
+            result = planner.plan(scene, args.method, weights, args.seed, args.timeout)
+            out.update(result_json(result))
+            ok = result.plan is not None
+            if ok:
+                print(f"{args.food}/{args.preset} {args.method}: {result.status}: {result.message}")
+                print("  " + _costs_line(result.plan))
+                print("  timings: " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in result.timings.items()))
+                if args.png:
+                    from bite_transfer_planner.render import render_plan
+
+                    render_plan(args.png, scene, result, title=f"{args.food}/{args.preset}, method {args.method}")
+            else:
+                print(f"bite-transfer plan: {result.status}: {result.message}", file=sys.stderr)
+        scene.close()
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
+    return 0 if ok else 1
+
+
+def _pose_dict(t) -> dict:
+    from bite_transfer_planner.transforms import Pose
+
+    return Pose.from_matrix(t).to_dict()
+
+
+def cmd_evaluate(args) -> int:
+    from bite_transfer_planner import evaluate
+
+    return int(evaluate.main_from_args(args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bite-transfer", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -127,6 +241,30 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sample", help="sample, cluster and check goal poses (JSON/PNG)")
     add_scene_arguments(p)
     p.set_defaults(func=cmd_sample)
+    p = sub.add_parser("plan", help="plan a bite (goals + h-BiRRT) and write JSON/PNG")
+    add_scene_arguments(p)
+    p.add_argument("--method", default="ce", help="ce, comfort, efficiency, distance or fixed")
+    p.add_argument("--beta-e", type=float, default=None, help="goal efficiency weight (Table II: 1)")
+    p.add_argument("--beta-c", type=float, default=None, help="goal comfort weight (Table II: 10)")
+    p.add_argument("--gamma-c", type=float, default=None, help="edge comfort weight (Table II: 10)")
+    p.add_argument("--timeout", type=float, default=None, help="[s] planning budget (default: rrt_timeout)")
+    p.add_argument("--bites", action="store_true", help="multi-bite: plan, bite, re-plan (Appendix E)")
+    p.add_argument("--max-bites", type=int, default=None, help="bite limit for --bites (default 5)")
+    try:
+        from bite_transfer_planner.service_cli import add_service_arguments
+
+        add_service_arguments(p)
+    except ImportError:  # the planner node's client is optional for in-process planning
+        p.set_defaults(service=False)
+    p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("evaluate", help="simulation tables: Table III and the trade-off sweep")
+    try:
+        from bite_transfer_planner import evaluate
+
+        evaluate.add_arguments(p)
+    except ImportError:
+        pass
+    p.set_defaults(func=cmd_evaluate)
     return parser
 
 

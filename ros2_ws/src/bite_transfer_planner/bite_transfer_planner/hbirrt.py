@@ -321,9 +321,10 @@ class HBiRRT:
             self.iterations += 1
             k = self.pick_goal_tree(open_goals)
             attempts[k] += 1
-            if attempts[k] >= self.params.rrt_goal_attempts:
+            if attempts[k] > self.params.rrt_goal_attempts:
                 open_goals.remove(k)  # unreachable within its share of the budget
                 self.abandoned.append(k)
+                continue
             gt = self.goal_trees[k]
             ta, tb = (self.start, gt) if self.start.n <= gt.n else (gt, self.start)
             target = self.random_pose(k) if self.rng.uniform() > 0.1 else tb.T[0]
@@ -430,11 +431,9 @@ def evaluate_plan(plan: Plan, cost: CostModel, comfort: ComfortCache) -> float:
     return g + cost.beta_c * plan.comfort_cost + cost.beta_e * plan.efficiency_cost
 
 
-def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeout: float | None = None,
-              start_q: np.ndarray | None = None, comfort: ComfortCache | None = None) -> PlanResult:
-    """The pipeline: goals (goals.py; fixed-orientation goals for ``fixed``), h-BiRRT to every
-    goal, smoothing, pick. See planner.BitePlanner.plan for the public entry point."""
-    t0 = time.perf_counter()
+def validate_request(scene: Scene, method: str, weights: Weights | None, timeout: float | None,
+                     start_q: np.ndarray | None) -> tuple[CostModel, np.ndarray, float]:
+    """(cost model, start joints, time budget [s]); ValueError naming the field if invalid."""
     params = scene.params
     if timeout is not None and (not math.isfinite(timeout) or timeout < 0):
         raise ValueError(f"timeout: must be non-negative, got {timeout}")
@@ -448,6 +447,19 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
     if outside.size:
         raise ValueError(f"start: {robot.joint_names[outside[0]]} = {q0[outside[0]]:.3f} rad is outside "
                          f"[{robot.lower[outside[0]]:.3f}, {robot.upper[outside[0]]:.3f}]")
+    return cost, q0, budget
+
+
+def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeout: float | None = None,
+              start_q: np.ndarray | None = None, comfort: ComfortCache | None = None) -> PlanResult:
+    """The pipeline: goals (goals.py; fixed-orientation goals for ``fixed``), h-BiRRT to every
+    goal, smoothing, pick. See planner.BitePlanner.plan for the public entry point."""
+    t0 = time.perf_counter()
+    params = scene.params
+    try:
+        cost, q0, budget = validate_request(scene, method, weights, timeout, start_q)
+    except ValueError as exc:
+        return PlanResult(INVALID_REQUEST, str(exc))
     t_start = scene.food_pose_at(q0)
     start_check = scene.exact_state_check(t_start, q0)
     if not start_check.ok:
@@ -542,3 +554,30 @@ def fixed_distribution(scene: Scene) -> FixedOrientationDistribution:
 
 __all__ = ["CostModel", "HBiRRT", "MotionChecker", "Tree", "evaluate_plan", "fixed_food_rotation",
            "interpolate_poses", "plan_bite", "shortcut", "INVALID_REQUEST"]
+
+
+def verify_plan(scene: Scene, plan: Plan, resolution: float = 0.005) -> tuple[bool, str]:
+    """Independent exact check of a plan (python-fcl, scene.exact_state_check): every waypoint,
+    and along every edge at ``resolution`` [m, pose metric] with the food pose interpolated as
+    the planner does and the joints interpolated linearly; also the joints are continuous
+    (no step above ``max_joint_step``) and reach each waypoint's food pose by FK.
+    Returns (ok, reason)."""
+    p = scene.params
+    for i, (t, q) in enumerate(zip(plan.food_poses, plan.joints)):
+        err = np.linalg.norm(scene.food_pose_at(q)[:3, 3] - t[:3, 3])
+        if err > 2e-3:
+            return False, f"waypoint {i}: joints do not reach the food pose ({err * 1e3:.1f} mm)"
+        chk = scene.exact_state_check(t, q)
+        if not chk.ok:
+            return False, f"waypoint {i}: {chk.reason}"
+    for i in range(len(plan.food_poses) - 1):
+        ta, tb = plan.food_poses[i], plan.food_poses[i + 1]
+        qa, qb = plan.joints[i], plan.joints[i + 1]
+        if np.max(np.abs(qb - qa)) > p.max_joint_step + 1e-9:
+            return False, f"edge {i}: joint step {np.max(np.abs(qb - qa)):.2f} rad"
+        n = max(1, int(math.ceil(pose_distance(ta, tb, p.rotation_weight) / resolution)))
+        for s, t in zip(np.arange(1, n) / n, interpolate_poses(ta, tb, np.arange(1, n) / n)):
+            chk = scene.exact_state_check(t, qa + s * (qb - qa))
+            if not chk.ok:
+                return False, f"edge {i} at {s:.2f}: {chk.reason}"
+    return True, "ok"

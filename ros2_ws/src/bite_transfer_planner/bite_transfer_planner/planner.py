@@ -112,9 +112,8 @@ class BitePlanner:
             return PlanResult(INVALID_REQUEST, f"method: unknown '{method}', expected one of "
                                                f"{', '.join(METHODS)}")
         scene.use_robot(self.robot)
-        try:
-            result = hbirrt.plan_bite(scene, method, weights or Weights(), seed, timeout, start_q)
-        except ValueError as exc:
-            result = PlanResult(INVALID_REQUEST, str(exc))
+        # Bad requests come back as INVALID_REQUEST (validated first); anything raised while
+        # planning is a bug and propagates (the node reports it as PLANNING_FAILED).
+        result = hbirrt.plan_bite(scene, method, weights or Weights(), seed, timeout, start_q)
         result.timings["total"] = time.perf_counter() - t0
         return result
