@@ -1,0 +1,132 @@
+"""h-BiRRT planning (Algorithm 2): success, exact validity of every path, determinism, methods,
+baselines, multi-bite, bad input."""
+
+import numpy as np
+import pytest
+
+from bite_transfer_planner.goals import ComfortCache
+from bite_transfer_planner.hbirrt import CostModel, evaluate_plan, verify_plan
+from bite_transfer_planner.multibite import plan_bites
+from bite_transfer_planner.params import PlannerParams
+from bite_transfer_planner.planner import METHODS, BitePlanner, Weights
+from bite_transfer_planner.scene import PRESETS, Scene
+
+
+@pytest.fixture(scope="module")
+def planner():
+    with BitePlanner() as p:
+        yield p
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_ce_plans_pass_the_exact_check(planner, preset):
+    scene = Scene.build("carrot", preset)
+    r = planner.plan(scene, "ce", seed=1)
+    assert r.status == "SUCCESS", r.message
+    plans = [r.plan] + r.alternatives
+    assert len(plans) >= 5
+    assert [p.total_cost for p in plans] == sorted(p.total_cost for p in plans)
+    for p in plans:
+        ok, why = verify_plan(scene, p)
+        assert ok, why
+        np.testing.assert_allclose(p.food_poses[0], scene.food_pose_at(planner.robot.home), atol=1e-9)
+        assert np.all(np.diff(p.times) > 0)
+    assert r.plan.total_cost == pytest.approx(r.plan.path_cost + 10 * r.plan.comfort_cost + r.plan.efficiency_cost)
+    for key in ("sampling", "clustering", "planning", "total"):
+        assert r.timings[key] >= 0.0
+    scene.close()
+
+
+def test_deterministic_for_a_seed(planner):
+    a = planner.plan(Scene.build("carrot", "yaw"), "ce", seed=4)
+    b = planner.plan(Scene.build("carrot", "yaw"), "ce", seed=4)
+    np.testing.assert_array_equal(a.plan.food_poses, b.plan.food_poses)
+    assert a.plan.total_cost == b.plan.total_cost
+
+
+def test_every_method_and_food_plans(planner):
+    for method in METHODS:
+        r = planner.plan(Scene.build("carrot", "vertical"), method, seed=0)
+        assert r.status == "SUCCESS", (method, r.message)
+        assert r.plan.method == method
+    for food in ("cantaloupe", "celery", "strawberry"):
+        scene = Scene.build(food, "horizontal")
+        r = planner.plan(scene, "ce", seed=0)
+        assert r.status == "SUCCESS", (food, r.message)
+        assert verify_plan(scene, r.plan)[0]
+
+
+def test_cost_models_follow_the_equations():
+    p = PlannerParams()
+    assert (CostModel.for_method("distance", p).beta_c, CostModel.for_method("distance", p).gamma_c) == (0, 0)
+    eff = CostModel.for_method("efficiency", p)
+    assert (eff.beta_e, eff.beta_c, eff.gamma_c) == (1.0, 0.0, 0.0)
+    com = CostModel.for_method("comfort", p)
+    assert (com.beta_e, com.beta_c, com.gamma_c) == (0.0, 10.0, 10.0)
+    ce = CostModel.for_method("ce", p, Weights(2.0, 3.0, 4.0))
+    assert (ce.beta_e, ce.beta_c, ce.gamma_c) == (2.0, 3.0, 4.0)
+    zero = CostModel.for_method("ce", p, Weights(0.0, 0.0, 0.0))  # all zero = defaults
+    assert (zero.beta_e, zero.beta_c, zero.gamma_c) == (1.0, 10.0, 10.0)
+    with pytest.raises(ValueError, match="weights.beta_c"):
+        CostModel.for_method("ce", p, Weights(1.0, -1.0, 1.0))
+
+
+def test_fixed_pose_costs_more_than_ce_under_the_ce_cost(planner):
+    """The paper's baseline comparison on the vertical and yaw presets (mean over 3 seeds)."""
+    for preset in ("vertical", "yaw"):
+        totals = {"ce": [], "fixed": []}
+        for seed in range(3):
+            scene = Scene.build("carrot", preset)
+            scene.use_robot(planner.robot)
+            ce_model = CostModel.for_method("ce", scene.params)
+            comfort = ComfortCache(scene)
+            for method in totals:
+                r = planner.plan(scene, method, seed=seed)
+                assert r.status == "SUCCESS", (preset, method, r.message)
+                totals[method].append(evaluate_plan(r.plan, ce_model, comfort))
+            comfort.close()
+            scene.close()
+        assert np.mean(totals["fixed"]) > np.mean(totals["ce"]), (preset, totals)
+
+
+def test_multibite_eats_the_carrot(planner):
+    scene = Scene.build("carrot", "horizontal")
+    multi = plan_bites(planner, scene, "ce", seed=0, max_bites=5)
+    assert multi.ok, multi.reason
+    vols = [b.volume_before for b in multi.bites] + [multi.remaining_volume]
+    assert vols[0] == pytest.approx(scene.food.volume)
+    assert all(b < a for a, b in zip(vols, vols[1:]))  # every bite takes food
+    assert multi.remaining_volume < 0.1 * scene.food.volume or len(multi.bites) == 5
+    for b in multi.bites[1:]:
+        assert b.food_before.mesh.is_watertight
+
+
+def test_bad_requests_get_named_statuses(planner):
+    scene = Scene.build("carrot", "vertical")
+    assert planner.plan(scene, "teleport").status == "INVALID_REQUEST"
+    r = planner.plan(scene, "ce", timeout=-1.0)
+    assert r.status == "INVALID_REQUEST" and "timeout" in r.message
+    r = planner.plan(scene, "ce", start_q=np.full(7, np.nan))
+    assert r.status == "INVALID_REQUEST" and "start" in r.message
+    r = planner.plan(scene, "ce", start_q=np.array([0, 0, 0, 0.5, 0, 0, 0.0]))  # joint 4 must be < -0.07
+    assert r.status == "INVALID_REQUEST" and "panda_joint4" in r.message
+    big = Scene.build("carrot", "horizontal", scale=(5, 5, 5))
+    r = planner.plan(big, "ce")
+    assert r.status == "NO_FEASIBLE_GOALS" and "no feasible goal among" in r.message
+    # a start with the food pushed into the face, 4 cm above the mouth
+    scene.use_robot(planner.robot)
+    into_face = scene.food_pose_at(planner.robot.home)
+    into_face[:3, 3] = [0.0, 0.04, -0.01]
+    res = scene.ik(into_face)
+    assert res.success
+    r = planner.plan(scene, "ce", start_q=res.q)
+    assert r.status == "PLANNING_FAILED" and "start pose in collision" in r.message
+    tiny_budget = Scene.build("carrot", "vertical", params=PlannerParams(rrt_max_iterations=1))
+    r = planner.plan(tiny_budget, "ce")
+    assert r.status in ("PLANNING_FAILED", "SUCCESS")
+    if r.status == "PLANNING_FAILED":
+        assert "iteration budget" in r.message
+    r = planner.plan(Scene.build("carrot", "vertical"), "ce", timeout=1e-4)
+    assert r.status in ("TIMEOUT", "SUCCESS")
+    # after all of these, a valid request still succeeds
+    assert planner.plan(Scene.build("carrot", "vertical"), "ce").status == "SUCCESS"
