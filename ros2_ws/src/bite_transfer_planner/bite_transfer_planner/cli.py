@@ -205,8 +205,10 @@ def cmd_plan(args) -> int:
             out.update(result_json(result))
             ok = result.plan is not None
             if ok:
+                ce_total = _total_under_ce(scene, result.plan)
+                out["plan"]["total_cost_under_ce"] = ce_total
                 print(f"{args.food}/{args.preset} {args.method}: {result.status}: {result.message}")
-                print("  " + _costs_line(result.plan))
+                print("  " + _costs_line(result.plan) + f"  [under the ce cost: {ce_total:.3f}]")
                 print("  timings: " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in result.timings.items()))
                 if args.png:
                     from bite_transfer_planner.render import render_plan
@@ -219,6 +221,19 @@ def cmd_plan(args) -> int:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
     return 0 if ok else 1
+
+
+def _total_under_ce(scene, plan) -> float:
+    """The plan's total cost under the comfort+efficiency model with Table II weights (Eq. 14-15),
+    so that plans of different methods compare on one scale."""
+    from bite_transfer_planner.goals import ComfortCache
+    from bite_transfer_planner.hbirrt import CostModel, evaluate_plan
+
+    comfort = ComfortCache(scene)
+    try:
+        return float(evaluate_plan(plan, CostModel.for_method("ce", scene.params), comfort))
+    finally:
+        comfort.close()
 
 
 def _pose_dict(t) -> dict:
