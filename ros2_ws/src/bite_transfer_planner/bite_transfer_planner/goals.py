@@ -69,13 +69,31 @@ class ComfortCache:
         self.evaluator.remove()
 
 
+def cluster_representatives(scene: Scene, samples: np.ndarray, clusters: ClusteringResult) -> np.ndarray:
+    """Per cluster, the member with the lowest efficiency cost J_E (Eq. 9) instead of the medoid.
+
+    Our refinement of Appendix A's medoid goals for methods that weigh efficiency: the members
+    of a cluster are close in the pose metric (similar comfort), so the cheapest-to-evaluate
+    term picks among them — one vectorised J_E over all N samples (about 2 ms). The result is
+    still a member of the sampled, projection-checked set, and passes the same exact check."""
+    eff = efficiency_cost(scene.food, samples, scene.params.efficiency_root)
+    out = clusters.medoid_indices.copy()
+    for k in range(len(out)):
+        members = np.flatnonzero(clusters.labels == k)
+        if members.size:
+            out[k] = members[np.argmin(eff[members])]
+    return out
+
+
 def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
-               q_seed: np.ndarray | None = None, distribution=None) -> GoalSet:
+               q_seed: np.ndarray | None = None, distribution=None, prefer_efficient: bool = False) -> GoalSet:
     """Sample, cluster and check goals for ``scene`` (deterministic for a seed).
 
     ``comfort``: reuse an evaluator across calls (created and closed here if None);
     ``q_seed``: IK seed for the goals (the start joints); ``distribution``: replaces D_g
-    (an object with ``sample(n, rng, T_fork_food)``, e.g. the fixed-pose baseline's).
+    (an object with ``sample(n, rng, T_fork_food)``, e.g. the fixed-pose baseline's);
+    ``prefer_efficient``: cluster representatives by J_E (cluster_representatives) instead of
+    the medoids themselves.
     Returns a GoalSet whose ``reason`` says why there are no goals when there are none.
     """
     params = scene.params
@@ -92,6 +110,8 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
     clusters = cluster_goals(samples.goals, params.n_clusters, params.rotation_weight, seed)
     t2 = time.perf_counter()
     timings["clustering"] = t2 - t1
+    if prefer_efficient:
+        clusters.medoid_indices = cluster_representatives(scene, samples.goals, clusters)
     checks = [scene.exact_goal_check(samples.goals[i], q_seed) for i in clusters.medoid_indices]
     t3 = time.perf_counter()
     timings["checking"] = t3 - t2

@@ -468,7 +468,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
     comfort = comfort or ComfortCache(scene)
     try:
         distribution = fixed_distribution(scene) if method == "fixed" else None
-        goalset = find_goals(scene, seed, comfort, q_seed=q0, distribution=distribution)
+        goalset = find_goals(scene, seed, comfort, q_seed=q0, distribution=distribution,
+                             prefer_efficient=params.efficient_representatives and cost.beta_e > 0)
         timings = {"sampling": goalset.timings["sampling"], "clustering": goalset.timings["clustering"],
                    "checking": goalset.timings["checking"] + goalset.timings["costs"]}
         if not goalset.goals:

@@ -51,6 +51,10 @@ class PlannerParams:
     widen_with_bbox: bool = True                # widen offsets by the food's bounding box (App. A)
     widen_fraction: float = 0.5                 # fraction of the half-extent added on each side
 
+    # Our refinement: methods that weigh efficiency take each cluster's most efficient member
+    # as its goal instead of the medoid (goals.cluster_representatives).
+    efficient_representatives: bool = True
+
     # --- sampler budgets ------------------------------------------------------------
     batch_size: int = 512         # B: poses per projection batch (Algorithm 1)
     max_candidates: int = 200_000  # candidate budget; stop with a reason when exceeded
