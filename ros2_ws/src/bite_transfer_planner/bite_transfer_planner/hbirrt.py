@@ -162,6 +162,14 @@ class MotionChecker:
             ids.append(np.full(len(v), k))
         self.link_vertices = np.concatenate(verts)
         self.link_ids = np.concatenate(ids)
+        # per-link bounding spheres (centre in the link frame, radius): most configurations
+        # keep every link sphere in front of the face and need no vertex test
+        self.sphere_links = np.array(sorted(set(self.link_ids.tolist())))
+        self.sphere_centres = np.array([0.5 * (self.link_vertices[self.link_ids == k].min(0)
+                                               + self.link_vertices[self.link_ids == k].max(0))
+                                        for k in self.sphere_links])
+        self.sphere_radii = np.array([np.linalg.norm(self.link_vertices[self.link_ids == k] - c, axis=1).max()
+                                      for k, c in zip(self.sphere_links, self.sphere_centres)])
         self.n_ik = 0
         self.n_edges = 0
         self.failures = {"rigid": 0, "ik": 0, "joint_step": 0, "links": 0}
@@ -177,6 +185,10 @@ class MotionChecker:
         t_mb = self.scene.T_mouth_base
         for s in np.linspace(1.0 / n, 1.0, n):
             links = t_mb @ robot.fk_links_array(q_a + s * (q_b - q_a))
+            sl = links[self.sphere_links]
+            zc = np.einsum("nj,nj->n", sl[:, 2, :3], self.sphere_centres) + sl[:, 2, 3]
+            if np.all(zc - self.sphere_radii > 0.0):
+                continue
             r = links[self.link_ids, 2, :3]
             z = np.einsum("nj,nj->n", r, self.link_vertices) + links[self.link_ids, 2, 3]
             if z.min() <= 0.0:
@@ -229,6 +241,8 @@ class HBiRRT:
         self.abandoned: list[int] = []
         self.iterations = 0
         self.timed_out = False
+        self._q_start = matrix_to_quat(self.t_start[:3, :3])
+        self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
         pts = np.array([t_start[:3, 3]] + [g.T_mouth_food[:3, 3] for g in goals])
         m = self.params.rrt_sample_margin
         self.box = (pts.min(axis=0) - m, pts.max(axis=0) + m)
@@ -238,9 +252,7 @@ class HBiRRT:
         """A random food pose: uniform in the start-goals box; rotation between the start's and
         goal k's, perturbed by up to 0.3 rad."""
         pos = self.rng.uniform(*self.box)
-        q0 = matrix_to_quat(self.t_start[:3, :3])
-        q1 = matrix_to_quat(self.goals[k].T_mouth_food[:3, :3])
-        quat = quat_slerp(q0, q1, self.rng.uniform())
+        quat = quat_slerp(self._q_start, self._q_goals[k], self.rng.uniform())
         axis = self.rng.normal(size=3)
         ang = self.rng.uniform(0.0, 0.3)
         half = 0.5 * ang

@@ -127,6 +127,7 @@ class Scene:
             (hand.vertices @ self.T_food_fork[:3, :3].T + self.T_food_fork[:3, 3], hand.edges_unique),
         ]
         self._probe_vertices = _farthest_points(self.food.vertices, 8)
+        self._food_radius = float(np.linalg.norm(self.food.vertices, axis=1).max())  # about the food origin
         self._attached_spheres = []
         for v, _ in self.attached:
             centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
@@ -199,14 +200,21 @@ class Scene:
         survivors of the previous one, and an attached body whose bounding sphere lies wholly
         in front of the face plane passes without touching its vertices."""
         t = np.asarray(T_mouth_food, float)
-        # Stage 0, a necessary condition: a few extreme food vertices must not be in the face.
-        probes = t[:, None, :3, :3] @ self._probe_vertices[None, :, :, None]
-        probes = probes[..., 0] + t[:, None, :3, 3]
-        ok = ~np.any(mouth.colliding_points(probes), axis=1)
-        idx = np.flatnonzero(ok)
+        need = self.params.min_inside_fraction if require_inside else 0.0
+        # Without C2, a food whose bounding sphere lies wholly in front of the face passes C0.
+        if need > 0:
+            idx = np.arange(len(t))
+        else:
+            idx = np.flatnonzero(t[:, 2, 3] - self._food_radius < 0.0)
+        ok = np.ones(len(t), dtype=bool)
+        if idx.size:
+            # Stage 0, a necessary condition: a few extreme food vertices must not be in the face.
+            probes = t[idx, None, :3, :3] @ self._probe_vertices[None, :, :, None]
+            probes = probes[..., 0] + t[idx, None, :3, 3]
+            ok[idx] = ~np.any(mouth.colliding_points(probes), axis=1)
+            idx = idx[ok[idx]]
         if idx.size:
             ok[idx] = projection_check(mouth, vertices, edges, t[idx])
-        need = self.params.min_inside_fraction if require_inside else 0.0
         if need > 0 and np.any(ok):
             outside = volume_outside(self.food.vertices, self.food.faces, t[ok])
             ok[ok] = np.atleast_1d(outside) <= (1.0 - need) * self.food.volume

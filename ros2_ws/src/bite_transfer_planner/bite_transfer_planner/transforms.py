@@ -46,6 +46,8 @@ def validate_quaternion(q, field_name: str = "quaternion") -> np.ndarray:
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) as (x, y, z, w) -> rotation matrices (..., 3, 3)."""
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,):
+        return _quat_to_matrix_single(q)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     xx, yy, zz = x * x, y * y, z * z
@@ -100,6 +102,16 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 3] < 0] *= -1.0
     return q.reshape(batch + (4,))
+
+
+def _quat_to_matrix_single(q: np.ndarray) -> np.ndarray:
+    """quat_to_matrix for one quaternion in plain floats (the planner's hot path)."""
+    x, y, z, w = q.tolist()
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def _matrix_to_quat_single(m: np.ndarray) -> np.ndarray:
