@@ -58,13 +58,14 @@ def pose_on_fork_preset(name: str, food: FoodModel) -> np.ndarray:
     """
     ext = food.extents  # along food x, y, z
     half_len = ext[2] / 2.0
-    through = np.array([0.0, 0.0, -ext[0] / 2.0 + 0.003])  # centre: tips 3 mm short of the far side
+    # centre: the tines cross the food along food x (food y for vertical), tips 3 mm short of its far side
+    through = np.array([0.0, 0.0, -ext[0] / 2.0 + 0.003])
     # food z -> fork x; food x -> fork z; food y -> fork -y (right-handed)
     horizontal = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
     if name == "vertical":
-        # food z -> fork y; food x -> fork x; food y -> fork -z
+        # food z -> fork y; food x -> fork x; food y -> fork -z (so the tines cross food y)
         r = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-        t = through
+        t = np.array([0.0, 0.0, -ext[1] / 2.0 + 0.003])
     elif name == "horizontal":
         r, t = horizontal, through
     elif name == "roll-pitch":
