@@ -9,7 +9,6 @@ import subprocess
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-
 from rosproc import ROOT
 
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")

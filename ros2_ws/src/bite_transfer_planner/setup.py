@@ -21,6 +21,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "planner = bite_transfer_planner.nodes.planner_node:main",
         ],
     },
 )

@@ -3,7 +3,6 @@ baselines, multi-bite, bad input."""
 
 import numpy as np
 import pytest
-
 from bite_transfer_planner.goals import ComfortCache
 from bite_transfer_planner.hbirrt import CostModel, evaluate_plan, verify_plan
 from bite_transfer_planner.multibite import plan_bites

@@ -11,7 +11,7 @@ from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.planner import SUCCESS, BitePlanner, PlanResult
 from bite_transfer_planner.scene import Scene
 
-PARAMS = PlannerParams(n_samples=40, n_clusters=4)
+PARAMS = PlannerParams(n_samples=60, n_clusters=8)
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +61,7 @@ def test_render_plan_png(planned, tmp_path):
 
 def test_render_plan_without_alternatives_differs(planned, tmp_path):
     scene, result = planned
-    if not result.alternatives:
-        pytest.skip("the plan has no alternatives")
+    assert result.alternatives, "the test scene must give alternatives to draw"
     a, b = tmp_path / "alt.png", tmp_path / "noalt.png"
     render.render_plan(str(a), scene, result, alternatives=True, dpi=50)
     render.render_plan(str(b), scene, result, alternatives=False, dpi=50)

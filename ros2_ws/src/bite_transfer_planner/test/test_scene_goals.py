@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from bite_transfer_planner.costs.efficiency import volume_outside
 from bite_transfer_planner.goals import ComfortCache, find_goals
 from bite_transfer_planner.params import PlannerParams

@@ -1,0 +1,161 @@
+"""Benchmark: what the /plan_bite service adds on top of planning (issue #5: <= 10 ms median).
+
+    python -m bite_transfer_planner.bench_service [--requests 10] [--preset vertical] [--n 150 --k 15]
+
+Starts the planner node as a subprocess (``bite-transfer run bite_transfer_planner planner``, in
+this shell's ROS_DOMAIN_ID) and, N times, sends the request (the carrot preset's Scene, same
+seed) through the service and then plans the same problem in this process with
+BitePlanner.plan (interleaved: both see the same machine load, one plans at a time).  Prints
+the medians of
+
+* round trip: call_async -> response, seen by the client [ms];
+* node-reported planning: sampling + clustering + planning time of the response (the
+  planner's whole pipeline, measured inside BitePlanner.plan) [ms];
+* in-process: BitePlanner.plan wall time for the same scene and seed [ms];
+* overhead = round trip - node-reported planning (request/response conversion, the worker
+  hand-off, DDS on loopback, (de)serialisation on both ends) and round trip - in-process
+  (paired per request; carries the run-to-run noise of the planning time itself).
+
+One warm-up request is not counted.  Figures only; the exit status is 0 unless the node fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+GOAL_MS = 10.0
+
+
+def _median_ms(xs) -> float:
+    return 1e3 * statistics.median(xs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--requests", type=int, default=10)
+    ap.add_argument("--food", default="carrot")
+    ap.add_argument("--preset", default="vertical")
+    ap.add_argument("--method", default="ce")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n", type=int, default=None, help="node parameter n_samples (default: Table II)")
+    ap.add_argument("--k", type=int, default=None, help="node parameter n_clusters (default: Table II)")
+    ap.add_argument("--node-log", default=None,
+                    help="write the node's output (debug level: per-request overhead stages) to this file")
+    args = ap.parse_args(argv)
+
+    import rclpy
+    from bite_transfer_msgs.srv import PlanBite
+    from rclpy.executors import SingleThreadedExecutor
+
+    from bite_transfer_planner import ros_conversions as conv
+    from bite_transfer_planner.params import PlannerParams
+    from bite_transfer_planner.planner import BitePlanner
+    from bite_transfer_planner.scene import Scene
+
+    changes = {}
+    if args.n is not None:
+        changes["n_samples"] = args.n
+    if args.k is not None:
+        changes["n_clusters"] = args.k
+    params = PlannerParams(**changes)
+    scene = Scene.build(args.food, args.preset, params=params)
+    request = conv.request_from_scene(scene, method=args.method, seed=args.seed)
+
+    root = os.environ.get("BITE_TRANSFER_ROOT", "")
+    cli = os.path.join(root, ".venv", "bin", "bite-transfer") if root else "bite-transfer"
+    ros_args = [a for k, v in changes.items() for a in ("-p", f"{k}:={v}")]
+    if args.node_log:
+        ros_args += ["--log-level", "planner:=debug"]
+    import subprocess
+
+    log = open(args.node_log, "w") if args.node_log else subprocess.DEVNULL  # noqa: SIM115
+    node_proc = subprocess.Popen([cli, "run", "bite_transfer_planner", "planner", "--ros-args", *ros_args],
+                                 stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    round_trips, node_totals = [], []
+    in_process, convert, respond = [], [], []
+    try:
+        node = rclpy.create_node(f"bench_service_{os.getpid()}", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        client = node.create_client(PlanBite, "/plan_bite")
+        if not client.wait_for_service(timeout_sec=30.0):
+            print("bench_service: the planner node did not come up within 30 s", file=sys.stderr)
+            return 1
+
+        def call():
+            t0 = time.perf_counter()
+            future = client.call_async(request)
+            executor.spin_until_future_complete(future, timeout_sec=120.0)
+            t1 = time.perf_counter()
+            if not future.done():
+                raise RuntimeError("no answer within 120 s")
+            return future.result(), t1 - t0
+
+        def plan_here(planner):
+            t0 = time.perf_counter()
+            prob = conv.request_to_problem(request, params, args.method)
+            t1 = time.perf_counter()
+            result = planner.plan(prob.scene, prob.method, prob.weights, prob.seed, prob.timeout, prob.start_q)
+            t2 = time.perf_counter()
+            conv.result_to_response(result, prob.T_source_food)
+            t3 = time.perf_counter()
+            prob.scene.close()
+            return t1 - t0, t2 - t1, t3 - t2
+
+        with BitePlanner() as planner:
+            resp, _ = call()  # warm-up (first DDS exchange, the node's first plan)
+            plan_here(planner)
+            if resp.status != PlanBite.Response.SUCCESS:
+                print(f"bench_service: warm-up request: {conv.status_name(resp.status)}: {resp.message}",
+                      file=sys.stderr)
+                return 1
+            n_alt, n_wp = len(resp.alternatives), len(resp.plan.food_poses)
+            # Interleaved, so that both see the same machine load; one process plans at a time.
+            for _ in range(args.requests):
+                resp, rt = call()
+                p = resp.plan
+                round_trips.append(rt)
+                node_totals.append(p.sampling_time + p.clustering_time + p.planning_time)
+                c, t, r = plan_here(planner)
+                convert.append(c)
+                in_process.append(t)
+                respond.append(r)
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        try:
+            os.killpg(node_proc.pid, 2)
+            node_proc.wait(timeout=5.0)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            node_proc.kill()
+
+    overhead = [rt - tot for rt, tot in zip(round_trips, node_totals)]
+    paired = [rt - t for rt, t in zip(round_trips, in_process)]
+    med_rt, med_node, med_in = _median_ms(round_trips), _median_ms(node_totals), _median_ms(in_process)
+    med_over = _median_ms(overhead)
+    print(f"bench_service: {args.food}/{args.preset}, method {args.method}, N={params.n_samples} "
+          f"K={params.n_clusters}, {args.requests} requests (+1 warm-up), plan with {n_wp} waypoints and "
+          f"{n_alt} alternatives, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}")
+    print(f"  round trip (service)            median {med_rt:8.1f} ms  (min {1e3 * min(round_trips):.1f}, "
+          f"max {1e3 * max(round_trips):.1f})")
+    print(f"  planning reported by the node   median {med_node:8.1f} ms")
+    print(f"  in-process BitePlanner.plan     median {med_in:8.1f} ms")
+    print(f"  overhead: round trip - node's planning time   median {med_over:6.2f} ms  "
+          f"(min {1e3 * min(overhead):.2f}, max {1e3 * max(overhead):.2f})")
+    print(f"  overhead: round trip - in-process (paired)    median {_median_ms(paired):6.2f} ms  "
+          f"(plan-time noise: in-process min {1e3 * min(in_process):.1f}, max {1e3 * max(in_process):.1f} ms)")
+    print(f"  of which request -> library {_median_ms(convert):.2f} ms, result -> response "
+          f"{_median_ms(respond):.2f} ms (in-process measurement)")
+    print(f"  goal <= {GOAL_MS:g} ms median overhead: {'met' if med_over <= GOAL_MS else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
