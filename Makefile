@@ -68,7 +68,8 @@ demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)
 
 bench: setup
-	$(ENV) && python -m bite_transfer_planner.bench_sampling && python -m bite_transfer_planner.bench_comfort
+	$(ENV) && python -m bite_transfer_planner.bench_sampling && python -m bite_transfer_planner.bench_comfort \
+	  && python -m bite_transfer_planner.bench_plan && python -m bite_transfer_planner.bench_service
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log

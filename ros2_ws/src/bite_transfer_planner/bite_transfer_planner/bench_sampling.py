@@ -1,8 +1,12 @@
-"""Benchmark: Algorithm 1 (projection sampling of N = 150 goals) and Eq. 9 (efficiency).
+"""Benchmark: Algorithm 1 (projection sampling of N = 150 goals), Eq. 9 (efficiency), k-medoids.
 
 Run:  python -m bite_transfer_planner.bench_sampling [--repeats 50]
 Prints median / p95 wall times.  Targets: sampling <= 100 ms median, one efficiency
-evaluation <= 0.3 ms.
+evaluation <= 0.3 ms, k-medoids of 150 into 15 <= 5 ms.
+
+"sampling, preset ..." is what the planner runs: the four carrot presets of scene.py, the
+projection check of the food with the fork and the Panda hand (C0 + C1) and C2, through the
+scene's cascade (scene.goal_batch_check).  The lines after it time the parts on their own.
 """
 
 from __future__ import annotations
@@ -12,11 +16,13 @@ import time
 
 import numpy as np
 
+from .clustering import cluster_goals
 from .costs.efficiency import efficiency_cost
 from .geometry.foods import make_food
 from .geometry.mouth import MouthModel
 from .params import PlannerParams
 from .sampling import GoalDistribution, exact_check_batch, projection_check, sample_feasible_goals
+from .scene import PRESETS, Scene
 
 
 def _stats(samples: list[float]) -> str:
@@ -48,6 +54,21 @@ def main(argv=None) -> int:
     horizontal[2, 3] = -0.01
     print(f"carrot: {len(carrot.vertices)} vertices, {len(carrot.faces)} faces, {len(carrot.edges)} edges;"
           f" batch {params.batch_size}, N = {params.n_samples}")
+    for preset in PRESETS:
+        scene = Scene.build("carrot", preset, params=params)
+        info = []
+
+        def run_scene(scene=scene, info=info):
+            res = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params,
+                                        np.random.default_rng(len(info)), check=scene.goal_batch_check)
+            assert res.reason == "ok" and res.n_goals == params.n_samples
+            info.append(res.n_candidates)
+
+        run_scene()
+        ts = _time(run_scene, args.repeats)
+        print(f"sampling 150 goals, preset {preset:10s} (food + fork + hand, C0-C2): {_stats(ts)}; "
+              f"mean {np.mean(info):.0f} candidates")
+    print("parts, with the food alone (no fork/hand, no C2):")
     for name, t_ff in (("vertical", vertical), ("horizontal", horizontal)):
         rng = np.random.default_rng(0)
         info = []
@@ -74,6 +95,8 @@ def main(argv=None) -> int:
     cand = dist.sample(params.batch_size, np.random.default_rng(2), vertical)
     t_proj = _time(lambda: projection_check(mouth, carrot.vertices, carrot.edges, cand), args.repeats)
     print(f"projection check, 512 poses    : {_stats(t_proj)}")
+    t_km = _time(lambda: cluster_goals(goals, params.n_clusters, params.rotation_weight), args.repeats)
+    print(f"k-medoids, 150 goals into 15   : {_stats(t_km)}")
     exact_check_batch(mouth, carrot.vertices, carrot.faces, cand)
     print(f"exact fcl check, 512 poses     : "
           f"{_stats(_time(lambda: exact_check_batch(mouth, carrot.vertices, carrot.faces, cand), 10))}")
