@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -79,6 +80,18 @@ def pose_on_fork_preset(name: str, food: FoodModel) -> np.ndarray:
     return make_transform(r, t)
 
 
+@lru_cache(maxsize=1)
+def _rigid_meshes() -> tuple[np.ndarray, ...]:
+    """Vertices, faces and edges of the fork and of the Panda hand in the fork_tip frame (read-only)."""
+    out = []
+    for mesh in (fork_mesh(), hand_mesh_in_forktip("collision")):
+        for arr in (mesh.vertices, mesh.faces, mesh.edges_unique):
+            a = np.array(arr)
+            a.setflags(write=False)
+            out.append(a)
+    return tuple(out)
+
+
 def _farthest_points(points: np.ndarray, k: int) -> np.ndarray:
     """k of the (V, 3) points by farthest-point sampling from the one farthest from the centroid."""
     pts = np.asarray(points, float)
@@ -118,15 +131,12 @@ class Scene:
             raise ValueError("pose_on_fork/mouth.pose: expected single (4, 4) transforms")
         self.T_food_fork = invert_transform(self.T_fork_food)
         self.T_mouth_base = invert_transform(self.T_base_mouth)
-        fork = fork_mesh()
-        hand = hand_mesh_in_forktip("collision")
-        self.fork_tri = (np.asarray(fork.vertices), np.asarray(fork.faces))
-        self.hand_tri = (np.asarray(hand.vertices), np.asarray(hand.faces))
+        fork_v, fork_f, fork_e, hand_v, hand_f, hand_e = _rigid_meshes()
+        self.fork_tri = (fork_v, fork_f)
+        self.hand_tri = (hand_v, hand_f)
         # The fork and the hand in the FOOD frame, for the batched C1 check of sampling.
-        self.attached = [
-            (fork.vertices @ self.T_food_fork[:3, :3].T + self.T_food_fork[:3, 3], fork.edges_unique),
-            (hand.vertices @ self.T_food_fork[:3, :3].T + self.T_food_fork[:3, 3], hand.edges_unique),
-        ]
+        r, t = self.T_food_fork[:3, :3], self.T_food_fork[:3, 3]
+        self.attached = [(fork_v @ r.T + t, fork_e), (hand_v @ r.T + t, hand_e)]
         self._probe_vertices = _farthest_points(self.food.vertices, 8)
         self._food_radius = float(np.linalg.norm(self.food.vertices, axis=1).max())  # about the food origin
         self._attached_spheres = []
