@@ -55,6 +55,9 @@ class PlannerParams:
     # as its goal instead of the medoid (goals.cluster_representatives).
     efficient_representatives: bool = True
 
+    # The exact fcl check uses a 128-gon of the ellipse, ~15 um off it: plans keep a clearance.
+    clearance: float = 0.001  # [m] the planner's projection checks shrink the ellipse and move the back wall by this
+
     # --- sampler budgets ------------------------------------------------------------
     batch_size: int = 512         # B: poses per projection batch (Algorithm 1)
     max_candidates: int = 200_000  # candidate budget; stop with a reason when exceeded
@@ -113,7 +116,7 @@ class PlannerParams:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
                      "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
-                     "rrt_sample_margin", "shortcut_iterations", "smooth_best"]:
+                     "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -225,7 +225,7 @@ class Scene:
             ok[idx] = ~np.any(mouth.colliding_points(probes), axis=1)
             idx = idx[ok[idx]]
         if idx.size:
-            ok[idx] = projection_check(mouth, vertices, edges, t[idx])
+            ok[idx] = projection_check(mouth, vertices, edges, t[idx], margin=self.params.clearance)
         if need > 0 and np.any(ok):
             outside = volume_outside(self.food.vertices, self.food.faces, t[ok])
             ok[ok] = np.atleast_1d(outside) <= (1.0 - need) * self.food.volume
@@ -236,7 +236,7 @@ class Scene:
             z_centre = t[idx, 2, :3] @ centre + t[idx, 2, 3]
             near = idx[z_centre - radius < 0.0]
             if near.size:
-                ok[near] = projection_check(mouth, v_att, e_att, t[near])
+                ok[near] = projection_check(mouth, v_att, e_att, t[near], margin=self.params.clearance)
         return ok
 
     # --- kinematics and exact checks -----------------------------------------------------

@@ -44,7 +44,8 @@ def test_goal_cascade_equals_full_projection_and_c2(scenes):
     for preset, s in scenes.items():
         dist = GoalDistribution.from_params(s.params, s.food.extents)
         t = dist.sample(3000, np.random.default_rng(7), s.T_fork_food)
-        full = projection_check(s.mouth, s.food.vertices, s.food.edges, t, attached=s.attached)
+        full = projection_check(s.mouth, s.food.vertices, s.food.edges, t, attached=s.attached,
+                                margin=s.params.clearance)
         full &= volume_outside(s.food.vertices, s.food.faces, t) <= (1 - s.params.min_inside_fraction) * s.food.volume
         fast = s.goal_batch_check(s.mouth, s.food.vertices, s.food.edges, t)
         np.testing.assert_array_equal(fast, full, err_msg=preset)
