@@ -50,5 +50,19 @@ def stop(proc: subprocess.Popen, timeout: float = 5.0) -> str:
     return out
 
 
+@contextmanager
+def ros_node(name: str):
+    """rclpy initialised with one node for the test process; shut down however the body ends."""
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node(name)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def python_script(path: str, *args: str) -> list[str]:
     return [sys.executable, path, *args]

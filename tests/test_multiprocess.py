@@ -14,7 +14,7 @@ from bite_transfer_msgs.srv import PlanBite
 from geometry_msgs.msg import Pose
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosproc import process, python_script
+from rosproc import process, python_script, ros_node
 
 PEER = os.path.join(os.path.dirname(__file__), "peers", "interface_peer.py")
 
@@ -46,13 +46,8 @@ def peer():
 
 @pytest.fixture
 def node():
-    rclpy.init()
-    n = rclpy.create_node("multiprocess_test_client")
-    try:
+    with ros_node("multiprocess_test_client") as n:
         yield n
-    finally:
-        n.destroy_node()
-        rclpy.try_shutdown()
 
 
 def test_peer_is_another_process(peer):

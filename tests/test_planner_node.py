@@ -30,7 +30,7 @@ from geometry_msgs.msg import Point
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosproc import ROOT, process
+from rosproc import ROOT, process, ros_node
 from visualization_msgs.msg import Marker, MarkerArray
 
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")
@@ -53,13 +53,8 @@ def planner():
 
 @pytest.fixture(scope="module")
 def node():
-    rclpy.init()
-    n = rclpy.create_node("planner_node_test")
-    try:
+    with ros_node("planner_node_test") as n:
         yield n
-    finally:
-        n.destroy_node()
-        rclpy.try_shutdown()
 
 
 def wait_for(node, client, proc, timeout=20.0):

@@ -52,21 +52,17 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     from bite_transfer_planner import ros_conversions as conv
-    from bite_transfer_planner.params import PlannerParams
+    from bite_transfer_planner.cli import params_from_args
     from bite_transfer_planner.planner import BitePlanner
     from bite_transfer_planner.scene import Scene
 
-    changes = {}
-    if args.n is not None:
-        changes["n_samples"] = args.n
-    if args.k is not None:
-        changes["n_clusters"] = args.k
-    params = PlannerParams(**changes)
+    params = params_from_args(args)
     scene = Scene.build(args.food, args.preset, params=params)
     request = conv.request_from_scene(scene, method=args.method, seed=args.seed)
 
     root = os.environ.get("BITE_TRANSFER_ROOT", "")
     cli = os.path.join(root, ".venv", "bin", "bite-transfer") if root else "bite-transfer"
+    changes = {"n_samples": params.n_samples, "n_clusters": params.n_clusters}
     ros_args = [a for k, v in changes.items() for a in ("-p", f"{k}:={v}")]
     if args.node_log:
         ros_args += ["--log-level", "planner:=debug"]

@@ -40,16 +40,22 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png", default=None, help="write a picture of the result to this file")
 
 
-def build_scene(args):
+def params_from_args(args):
+    """PlannerParams with the CLI's --n and --k (None = Table II)."""
     from bite_transfer_planner.params import PlannerParams
-    from bite_transfer_planner.scene import Scene
 
     changes = {}
-    if args.n is not None:
+    if getattr(args, "n", None) is not None:
         changes["n_samples"] = args.n
-    if args.k is not None:
+    if getattr(args, "k", None) is not None:
         changes["n_clusters"] = args.k
-    params = PlannerParams(**changes)
+    return PlannerParams(**changes)
+
+
+def build_scene(args):
+    from bite_transfer_planner.scene import Scene
+
+    params = params_from_args(args)
     return Scene.build(args.food, args.preset, scale=tuple(args.scale), mouth_width=args.mouth_width,
                        mouth_height=args.mouth_height, params=params)
 
