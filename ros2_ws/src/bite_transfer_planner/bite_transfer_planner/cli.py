@@ -195,7 +195,6 @@ def cmd_plan(args) -> int:
                 out["bites"].append(entry)
             out["status"] = "SUCCESS" if multi.ok else multi.bites[-1].result.status
             out["message"] = multi.reason
-            first = multi.bites[0].result
             for b in multi.bites:
                 line = _costs_line(b.result.plan) if b.result.plan is not None else b.result.message
                 print(f"bite {b.index + 1}: {b.result.status}  {line}  "
@@ -203,9 +202,17 @@ def cmd_plan(args) -> int:
             print(multi.reason)
             ok = multi.ok
             if args.png and ok:
-                from bite_transfer_planner.render import render_plan
+                from bite_transfer_planner.render import render_bites
+                from bite_transfer_planner.scene import Scene
 
-                render_plan(args.png, scene, first, title=f"{args.food}/{args.preset}, {args.method}: first bite")
+                scenes = [Scene(b.food_before, b.T_fork_food_before, scene.mouth, scene.T_base_mouth, scene.params)
+                          for b in multi.bites]
+                for s in scenes:
+                    s.use_robot(planner.robot)
+                titles = [f"bite {b.index + 1}: {b.volume_before * 1e6:.1f} -> {b.volume_after * 1e6:.1f} cm^3"
+                          for b in multi.bites]
+                render_bites(args.png, scenes, [b.result for b in multi.bites], titles=titles,
+                             title=f"{args.food}/{args.preset}, method {args.method}: {multi.reason}")
         else:
             result = planner.plan(scene, args.method, weights, args.seed, args.timeout)
             out.update(result_json(result))
