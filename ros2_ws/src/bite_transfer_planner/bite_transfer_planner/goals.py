@@ -69,6 +69,15 @@ class ComfortCache:
         self.evaluator.remove()
 
 
+def _check_goal(scene: Scene, T_mouth_food: np.ndarray, q_seed, relabel: bool) -> GoalCheck:
+    """The exact goal check; with ``relabel``, the scene's C0-C2 batch check first (for goals
+    sampled with an approximate check)."""
+    if relabel and not scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges,
+                                              T_mouth_food[None])[0]:
+        return GoalCheck(False, np.zeros(7), "sampler false positive (fails the projection/C2 check)")
+    return scene.exact_goal_check(T_mouth_food, q_seed)
+
+
 def cluster_representatives(scene: Scene, samples: np.ndarray, clusters: ClusteringResult) -> np.ndarray:
     """Per cluster, the member with the lowest efficiency cost J_E (Eq. 9) instead of the medoid.
 
@@ -86,21 +95,24 @@ def cluster_representatives(scene: Scene, samples: np.ndarray, clusters: Cluster
 
 
 def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
-               q_seed: np.ndarray | None = None, distribution=None, prefer_efficient: bool = False) -> GoalSet:
+               q_seed: np.ndarray | None = None, distribution=None, prefer_efficient: bool = False,
+               check=None) -> GoalSet:
     """Sample, cluster and check goals for ``scene`` (deterministic for a seed).
 
     ``comfort``: reuse an evaluator across calls (created and closed here if None);
     ``q_seed``: IK seed for the goals (the start joints); ``distribution``: replaces D_g
     (an object with ``sample(n, rng, T_fork_food)``, e.g. the fixed-pose baseline's);
     ``prefer_efficient``: cluster representatives by J_E (cluster_representatives) instead of
-    the medoids themselves.
+    the medoids themselves; ``check``: the sampler's batch check (default the scene's
+    projection cascade, C0-C2). Another check (e.g. learned.LearnedCheck) may accept
+    infeasible goals, so the representatives then get the scene's C0-C2 check first (App. A).
     Returns a GoalSet whose ``reason`` says why there are no goals when there are none.
     """
     params = scene.params
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     samples = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params, rng,
-                                    check=scene.goal_batch_check, distribution=distribution)
+                                    check=check or scene.goal_batch_check, distribution=distribution)
     t1 = time.perf_counter()
     timings = {"sampling": t1 - t0}
     if samples.n_goals == 0:
@@ -112,7 +124,7 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
     timings["clustering"] = t2 - t1
     if prefer_efficient:
         clusters.medoid_indices = cluster_representatives(scene, samples.goals, clusters)
-    checks = [scene.exact_goal_check(samples.goals[i], q_seed) for i in clusters.medoid_indices]
+    checks = [_check_goal(scene, samples.goals[i], q_seed, check is not None) for i in clusters.medoid_indices]
     t3 = time.perf_counter()
     timings["checking"] = t3 - t2
     passed = [(i, c) for i, c in zip(clusters.medoid_indices, checks) if c.ok]

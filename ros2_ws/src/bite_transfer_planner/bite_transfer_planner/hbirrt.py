@@ -480,8 +480,13 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
     comfort = comfort or ComfortCache(scene)
     try:
         distribution = fixed_distribution(scene) if method == "fixed" else None
+        check = None
+        if params.sampler == "learned":
+            from bite_transfer_planner.learned import make_learned_check
+
+            check = make_learned_check(scene, params.learned_threshold)
         goalset = find_goals(scene, seed, comfort, q_seed=q0, distribution=distribution,
-                             prefer_efficient=params.efficient_representatives and cost.beta_e > 0)
+                             prefer_efficient=params.efficient_representatives and cost.beta_e > 0, check=check)
         timings = {"sampling": goalset.timings["sampling"], "clustering": goalset.timings["clustering"],
                    "checking": goalset.timings["checking"] + goalset.timings["costs"]}
         if not goalset.goals:

@@ -58,6 +58,9 @@ class PlannerParams:
     # The exact fcl check uses a 128-gon of the ellipse, ~15 um off it: plans keep a clearance.
     clearance: float = 0.001  # [m] the planner's projection checks shrink the ellipse and move the back wall by this
 
+    sampler: str = "projection"  # goal check while sampling: projection (Algorithm 1) or learned (Appendix A MLP)
+    learned_threshold: float = 0.8  # learned sampler: accept a goal above this predicted probability
+
     # --- sampler budgets ------------------------------------------------------------
     batch_size: int = 512         # B: poses per projection batch (Algorithm 1)
     max_candidates: int = 200_000  # candidate budget; stop with a reason when exceeded
@@ -121,6 +124,10 @@ class PlannerParams:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:
             raise ValueError(f"cap_half_angle: must be in (0, pi/2], got {self.cap_half_angle!r}")
+        if self.sampler not in ("projection", "learned"):
+            raise ValueError(f"sampler: must be 'projection' or 'learned', got {self.sampler!r}")
+        if not 0.0 < self.learned_threshold < 1.0:
+            raise ValueError(f"learned_threshold: must be in (0, 1), got {self.learned_threshold!r}")
         if self.min_inside_fraction >= 1.0:
             raise ValueError(f"min_inside_fraction: must be below 1, got {self.min_inside_fraction!r}")
         lo, hi = np.asarray(self.offset_min, float), np.asarray(self.offset_max, float)

@@ -49,5 +49,7 @@ planner:
     max_angular_speed: 0.5  # trajectory timing: fork_tip rotation speed bound [rad/s]
     max_joint_speed: 0.6  # trajectory timing: joint speed bound [rad/s]
     clearance: 0.001  # [m] the planner's projection checks shrink the ellipse and move the back wall by this
+    sampler: projection  # goal check while sampling: projection (Algorithm 1) or learned (Appendix A MLP)
+    learned_threshold: 0.8  # learned sampler: accept a goal above this predicted probability
     default_method: ce  # method when a request leaves it empty: ce, comfort, efficiency, distance, fixed
     default_timeout: 0.0  # total planning budget when a request leaves its timeout 0; 0 = the planner's own budgets (sampling_timeout, then rrt_timeout for the h-BiRRT) [s]

@@ -190,7 +190,7 @@ def _automatic_specs(explicit: tuple[ParamSpec, ...]) -> tuple[ParamSpec, ...]:
             continue
         v = getattr(_DEFAULTS, f.name)
         text = comments.get(f.name, f.name.replace("_", " "))
-        if isinstance(v, bool) or isinstance(v, tuple):
+        if isinstance(v, (bool, tuple, str)):
             out.append(ParamSpec(f.name, text))
         elif isinstance(v, int):
             out.append(ParamSpec(f.name, text, 0, 2**31 - 1))

@@ -1,0 +1,126 @@
+"""Tests for learned.py: the Learned Constraints goal check (paper Section III-B, Appendix A)."""
+
+import numpy as np
+import pytest
+import torch
+from bite_transfer_planner import learned
+from bite_transfer_planner.params import PlannerParams
+from bite_transfer_planner.sampling import GoalDistribution, sample_feasible_goals
+from bite_transfer_planner.scene import Scene
+
+# Measured for the shipped model on 100k holdout samples from 196 unseen scenes (seed 12345):
+# non-colliding 0.938, colliding 0.973, balanced 0.955.  Floors leave margin for the smaller
+# holdout here (about 400 positives).
+FLOOR_BALANCED = 0.88
+FLOOR_POS = 0.82
+FLOOR_NEG = 0.92
+
+
+@pytest.fixture(scope="module")
+def model():
+    return learned.load()
+
+
+@pytest.fixture(scope="module")
+def holdout():
+    return learned.make_dataset(20_480, seed=2024, goals_per_scene=512)
+
+
+def test_shipped_model_loads_small(model):
+    assert learned.DEFAULT_MODEL_PATH.is_file()
+    assert learned.DEFAULT_MODEL_PATH.stat().st_size < 1_000_000
+    blob = torch.load(learned.DEFAULT_MODEL_PATH, map_location="cpu", weights_only=True)
+    assert tuple(blob["feature_names"]) == learned.FEATURE_NAMES
+    assert model.mean.shape == (learned.N_FEATURES,) and model.std.shape == (learned.N_FEATURES,)
+    assert model.meta["n_train"] > 0
+
+
+def test_holdout_accuracy_above_floor(model, holdout):
+    assert 0.005 < holdout.positive_fraction < 0.2  # the label shift the weighting handles
+    acc = learned.accuracy(model.predict(holdout.X), holdout.y)
+    assert acc["n_pos"] > 100
+    assert acc["pos"] >= FLOOR_POS, acc
+    assert acc["neg"] >= FLOOR_NEG, acc
+    assert acc["balanced"] >= FLOOR_BALANCED, acc
+
+
+def test_dataset_labels_are_the_scene_check():
+    data = learned.make_dataset(300, seed=7, goals_per_scene=300)
+    assert data.X.shape == (300, learned.N_FEATURES) and data.y.dtype == bool
+    # rebuild the one scene and its goals from the same seed: features and labels match
+    rng = np.random.default_rng(np.random.SeedSequence(7).spawn(1)[0])
+    scene = learned.random_scene(rng)
+    goals = GoalDistribution.from_params(scene.params, scene.food.extents).sample(300, rng, scene.T_fork_food)
+    np.testing.assert_allclose(data.X, learned.features(
+        learned.scene_features(scene.mouth, scene.food, scene.T_fork_food), goals), rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(
+        data.y, scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, goals))
+    assert 0.045 <= data.X[0, 0] <= 0.065 and 0.035 <= data.X[0, 1] <= 0.055
+
+
+def test_learned_check_signature_and_sampling(model):
+    params = PlannerParams()
+    scene = Scene.build("strawberry", "horizontal", params=params)
+    check = learned.make_learned_check(scene, model=model)
+    goals = GoalDistribution.from_params(params, scene.food.extents).sample(
+        256, np.random.default_rng(0), scene.T_fork_food)
+    ok = check(scene.mouth, scene.food.vertices, scene.food.edges, goals)
+    assert ok.shape == (256,) and ok.dtype == bool
+    p = check.probabilities(scene.mouth, goals)
+    assert p.shape == (256,) and np.all((p >= 0) & (p <= 1))
+    np.testing.assert_array_equal(ok, p > 0.5)
+    res = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params,
+                                np.random.default_rng(1), check=check)
+    assert res.reason == "ok" and res.n_goals == params.n_samples
+    truth = scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, res.goals)
+    assert truth.mean() > 0.2  # sample quality: far above the ~5 % base rate
+    # the default constructor loads the shipped model
+    assert learned.LearnedCheck().bind(scene)(scene.mouth, None, None, goals[:3]).shape == (3,)
+
+
+def test_find_goals_learned_filters_false_positives(model):
+    scene = Scene.build("strawberry", "horizontal", params=PlannerParams(n_samples=60, n_clusters=6))
+    try:
+        gs = learned.find_goals_learned(scene, seed=0, model=model)
+        assert gs.sampling.n_goals == 60
+        assert len(gs.checks) == 6
+        for g in gs.goals:
+            assert scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges,
+                                          g.T_mouth_food[None])[0]
+    finally:
+        scene.close()
+
+
+def test_tiny_training_lowers_loss(tmp_path):
+    data = learned.make_dataset(800, seed=3, goals_per_scene=100)
+    assert data.y.any() and not data.y.all()
+    m, hist = learned.train(data, epochs=1, batch_size=32, hidden=16, lr=3e-3)
+    assert len(hist) == 2
+    assert hist[-1]["train_loss"] < hist[0]["train_loss"]
+    path = learned.save(m, tmp_path / "tiny.pt")
+    m2 = learned.load(path)
+    np.testing.assert_allclose(m2.logits(data.X[:50]), m.logits(data.X[:50]), rtol=1e-5, atol=1e-6)
+
+
+def test_bad_inputs_raise(model):
+    scene = Scene.build("carrot", "yaw")
+    check = learned.make_learned_check(scene, model=model)
+    with pytest.raises(ValueError, match="T_mouth_food"):
+        check(scene.mouth, None, None, np.eye(4))  # (4, 4), not (B, 4, 4)
+    with pytest.raises(ValueError, match="T_mouth_food"):
+        check(scene.mouth, None, None, np.zeros((5, 3, 3)))
+    with pytest.raises(ValueError, match="T_mouth_food"):
+        check(scene.mouth, None, None, np.full((2, 4, 4), np.nan))
+    with pytest.raises(ValueError, match="X"):
+        model.logits(np.zeros((4, learned.N_FEATURES - 1)))
+    with pytest.raises(ValueError, match="threshold"):
+        learned.make_learned_check(scene, threshold=1.5, model=model)
+    with pytest.raises(ValueError, match="not bound"):
+        learned.LearnedCheck(model=model)(scene.mouth, None, None, np.eye(4)[None])
+    with pytest.raises(ValueError, match="n"):
+        learned.make_dataset(0)
+    data = learned.make_dataset(64, seed=1, goals_per_scene=64)
+    with pytest.raises(ValueError, match="data.y"):
+        learned.train(learned.Dataset(data.X, data.y[:10], data.groups), epochs=1)
+    with pytest.raises(ValueError, match="data.X"):
+        learned.train(learned.Dataset(data.X[:, :5], data.y, data.groups), epochs=1)
