@@ -71,7 +71,7 @@ from bite_transfer_planner.planner import METHODS, PLANNING_FAILED, SUCCESS, Pla
 NODE_NAME = "planner"
 # [s] the service waits (timeout or rrt_timeout) + sampling_timeout + this for the worker
 RESPONSE_MARGIN = 5.0
-AFTER_ANSWER_PAUSE = 0.001  # [s] the worker yields this long after answering, before publishing
+AFTER_ANSWER_PAUSE = 0.02  # [s] the worker yields this long after answering, before publishing
 EXECUTOR_THREADS = 4
 SWITCH_INTERVAL = 0.0005  # [s] sys.setswitchinterval of the node process (Python's default: 0.005)
 
