@@ -367,12 +367,6 @@ def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray,
                      for i in range(len(poses) - 1)])
 
 
-def path_cost(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray, joints: np.ndarray) -> tuple:
-    """(g over the path (Eq. 5/14), sum of d) for waypoints (L, 4, 4) and joints (L, 7)."""
-    dist = sum(cost.distance(poses[i], poses[i + 1]) for i in range(len(poses) - 1))
-    return float(np.sum(edge_costs(cost, comfort, poses, joints))), float(dist)
-
-
 def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iterations: int,
              rng: np.random.Generator, step: float):
     """Shortcut smoothing: replace a stretch i..j by a straight, re-checked sub-path when it is
@@ -439,7 +433,7 @@ def make_plan(scene: Scene, method: str, cost: CostModel, comfort, goal: Goal, g
 
 def evaluate_plan(plan: Plan, cost: CostModel, comfort: ComfortCache) -> float:
     """Total cost of an existing plan under another method's cost model (e.g. fixed vs ce)."""
-    g, _ = path_cost(cost, comfort, plan.food_poses, plan.joints)
+    g = float(np.sum(edge_costs(cost, comfort, plan.food_poses, plan.joints)))
     return g + cost.beta_c * plan.comfort_cost + cost.beta_e * plan.efficiency_cost
 
 
@@ -570,8 +564,8 @@ def fixed_distribution(scene: Scene) -> FixedOrientationDistribution:
     return FixedOrientationDistribution(fixed_food_rotation(scene.food.food_type), base)
 
 
-__all__ = ["CostModel", "HBiRRT", "MotionChecker", "Tree", "evaluate_plan", "fixed_food_rotation",
-           "interpolate_poses", "plan_bite", "shortcut", "INVALID_REQUEST"]
+__all__ = ["CostModel", "HBiRRT", "MotionChecker", "Tree", "edge_costs", "evaluate_plan", "fixed_food_rotation",
+           "interpolate_poses", "plan_bite", "shortcut", "validate_request", "verify_plan"]
 
 
 def verify_plan(scene: Scene, plan: Plan, resolution: float = 0.005) -> tuple[bool, str]:
