@@ -49,6 +49,16 @@ def _stats(ts) -> str:
     return f"median {np.median(a):.3f} ms, p95 {np.percentile(a, 95):.3f} ms (n={a.size})"
 
 
+def _time_each(fn, args) -> list[float]:
+    """Wall time [s] of fn(a) for each a in args."""
+    out = []
+    for a in args:
+        t0 = time.perf_counter()
+        fn(a)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000, help="comfort evaluations to time")
@@ -91,18 +101,8 @@ def main(argv=None) -> None:
 
         rng = np.random.default_rng(0)
         qs = [q + rng.normal(0, 0.05, 7) for _ in range(500)]
-        ts = []
-        for qk in qs:
-            t0 = time.perf_counter()
-            robot.fk(qk)
-            ts.append(time.perf_counter() - t0)
-        print("fk:       " + _stats(ts))
-        ts = []
-        for qk in qs:
-            t0 = time.perf_counter()
-            robot.fk_links_array(qk)
-            ts.append(time.perf_counter() - t0)
-        print("fk_links: " + _stats(ts))
+        print("fk:       " + _stats(_time_each(robot.fk, qs)))
+        print("fk_links: " + _stats(_time_each(robot.fk_links_array, qs)))
         targets = [robot.fk(qk) for qk in qs[:200]]
         ts, ok = [], 0
         for tk in targets:
