@@ -40,13 +40,13 @@ from dataclasses import dataclass
 import numpy as np
 from bite_transfer_msgs.msg import BitePlan, CostWeights, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, Pose, Vector3
 from geometry_msgs.msg import Quaternion as _Quaternion
 from sensor_msgs.msg import JointState
 from shape_msgs.msg import Mesh, MeshTriangle
-from std_msgs.msg import ColorRGBA
-from trajectory_msgs.msg import JointTrajectoryPoint
+from std_msgs.msg import ColorRGBA, Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bite_transfer_planner.geometry.foods import FoodModel, food_from_mesh
@@ -174,6 +174,51 @@ def _traj_points_fast(joints: list, times: list) -> list[JointTrajectoryPoint]:
     return out
 
 
+def _bite_plan_plain(method: str, food_poses: list, fork_poses: list, points: list, values: tuple,
+                     stamp=None) -> BitePlan:
+    """BitePlan shell (header and trajectory in base, panda_joint1..7) around built parts;
+    ``values``: comfort, efficiency, distance and total cost, sampling, clustering and
+    planning time."""
+    msg = BitePlan()
+    msg.header.frame_id = BASE_FRAME
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.method = method
+    msg.food_poses, msg.fork_poses = food_poses, fork_poses
+    traj = msg.joint_trajectory
+    traj.header.frame_id = BASE_FRAME
+    traj.joint_names = list(ARM_JOINTS)
+    traj.points = points
+    (msg.comfort_cost, msg.efficiency_cost, msg.distance_cost, msg.total_cost,
+     msg.sampling_time, msg.clustering_time, msg.planning_time) = values
+    return msg
+
+
+def _header_fast(stamp) -> Header:
+    t = Time.__new__(Time)
+    t._check_fields = False
+    t._sec, t._nanosec = (0, 0) if stamp is None else (stamp.sec, stamp.nanosec)
+    h = Header.__new__(Header)
+    h._check_fields = False
+    h._stamp, h._frame_id = t, BASE_FRAME
+    return h
+
+
+def _bite_plan_fast(method: str, food_poses: list, fork_poses: list, points: list, values: tuple,
+                    stamp=None) -> BitePlan:
+    traj = JointTrajectory.__new__(JointTrajectory)
+    traj._check_fields = False
+    traj._header = _header_fast(None)
+    traj._joint_names, traj._points = list(ARM_JOINTS), points
+    msg = BitePlan.__new__(BitePlan)
+    msg._check_fields = False
+    msg._header, msg._method = _header_fast(stamp), method
+    msg._food_poses, msg._fork_poses, msg._joint_trajectory = food_poses, fork_poses, traj
+    (msg._comfort_cost, msg._efficiency_cost, msg._distance_cost, msg._total_cost,
+     msg._sampling_time, msg._clustering_time, msg._planning_time) = (float(v) for v in values)
+    return msg
+
+
 def _fast_builders_work() -> bool:
     if os.environ.get("ROS_PYTHON_CHECK_FIELDS", "") == "1":
         return False
@@ -184,10 +229,14 @@ def _fast_builders_work() -> bool:
         q, t = [[0.1 * i for i in range(7)]], [1.25]
         fast_p, plain_p = _pose_msgs_fast(pos, quat)[0], _pose_msgs_plain(pos, quat)[0]
         fast_t, plain_t = _traj_points_fast(q, t)[0], _traj_points_plain(q, t)[0]
+        values = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+        fast_b = _bite_plan_fast("ce", [fast_p], [fast_p], [fast_t], values, Time(sec=3, nanosec=4))
+        plain_b = _bite_plan_plain("ce", [plain_p], [plain_p], [plain_t], values, Time(sec=3, nanosec=4))
         # (compare decoded messages: CDR padding bytes are not initialised, so bytes may differ)
-        return (fast_p == plain_p and fast_t == plain_t
+        return (fast_p == plain_p and fast_t == plain_t and fast_b == plain_b
                 and deserialize_message(serialize_message(fast_p), Pose) == plain_p
-                and deserialize_message(serialize_message(fast_t), JointTrajectoryPoint) == plain_t)
+                and deserialize_message(serialize_message(fast_t), JointTrajectoryPoint) == plain_t
+                and deserialize_message(serialize_message(fast_b), BitePlan) == plain_b)
     except Exception:  # any change in the generated classes: use the plain builders
         return False
 
@@ -505,6 +554,7 @@ def _duration(t: float) -> Duration:
 FAST_MESSAGES = _fast_builders_work()
 _pose_msgs = _pose_msgs_fast if FAST_MESSAGES else _pose_msgs_plain
 _traj_points = _traj_points_fast if FAST_MESSAGES else _traj_points_plain
+_bite_plan = _bite_plan_fast if FAST_MESSAGES else _bite_plan_plain
 
 
 def timing_fields(timings: dict) -> tuple[float, float, float]:
@@ -540,25 +590,13 @@ def plans_to_msgs(plans: list[Plan], timings: dict | None = None, T_source_food:
     times_fields = timing_fields(timings or {})
     out = []
     for i, plan in enumerate(plans):
-        msg = BitePlan()
-        msg.header.frame_id = BASE_FRAME
-        if stamp is not None:
-            msg.header.stamp = stamp
-        msg.method = plan.method
-        msg.food_poses = poses[bounds[2 * i]:bounds[2 * i + 1]]
-        msg.fork_poses = poses[bounds[2 * i + 1]:bounds[2 * i + 2]]
-        traj = msg.joint_trajectory
-        traj.header.frame_id = BASE_FRAME
-        traj.joint_names = list(ARM_JOINTS)
         joints = np.asarray(plan.joints, float).reshape(-1, 7)
         times = np.asarray(plan.times, float).reshape(-1)
-        traj.points = _traj_points(joints.tolist(), times.tolist())
-        msg.comfort_cost = float(plan.comfort_cost)
-        msg.efficiency_cost = float(plan.efficiency_cost)
-        msg.distance_cost = float(plan.distance_cost)
-        msg.total_cost = float(plan.total_cost)
-        msg.sampling_time, msg.clustering_time, msg.planning_time = times_fields
-        out.append(msg)
+        values = (float(plan.comfort_cost), float(plan.efficiency_cost), float(plan.distance_cost),
+                  float(plan.total_cost), *times_fields)
+        out.append(_bite_plan(plan.method, poses[bounds[2 * i]:bounds[2 * i + 1]],
+                              poses[bounds[2 * i + 1]:bounds[2 * i + 2]],
+                              _traj_points(joints.tolist(), times.tolist()), values, stamp))
     return out
 
 

@@ -20,15 +20,19 @@ Threads: the node spins on a MultiThreadedExecutor (EXECUTOR_THREADS).  The serv
 (its own reentrant callback group, so that a second request can run beside a waiting one)
 validates and converts the request, claims the single planning slot, hands the job to the
 worker thread and waits on a threading.Event for at most ``(timeout or rrt_timeout) +
-sampling_timeout + RESPONSE_MARGIN`` s.  A request that arrives while the slot is taken is
-answered BUSY at once (no queue); an invalid one is answered INVALID_REQUEST even then.  The
-worker thread owns the BitePlanner (its pybullet client is not thread-safe, so it is
-created, used and closed only there).  Parameter services, subscriptions (their own mutually
-exclusive group) and further requests run on the other executor threads meanwhile; the
-process hands the GIL over every SWITCH_INTERVAL s so they are not held up.  If the wait
-runs out the caller gets TIMEOUT; the slot stays taken (BUSY) until the worker is really
-done, and that late plan is not published.  Every exception around planning becomes
-PLANNING_FAILED with its message: the node never dies on a request.
+sampling_timeout + RESPONSE_MARGIN`` s; when woken it builds the response messages itself
+(the thread that sends them).  A request that arrives while the slot is taken is answered
+BUSY at once (no queue); an invalid one is answered INVALID_REQUEST even then.  The worker
+thread owns the BitePlanner (its pybullet client is not thread-safe, so it is created, used
+and closed only there); a publisher thread publishes and logs each finished plan
+AFTER_ANSWER_PAUSE s after its answer, so the worker can take the next request at once.
+Parameter services, subscriptions (their own mutually exclusive group) and further requests
+run on the other executor threads meanwhile.  Python's default GIL switch interval is kept:
+a parameter get takes a median 4.5 ms during a plan, and a 0.5 ms interval did not make it
+faster but made planning about 3 % slower.  If the wait runs out the caller gets TIMEOUT;
+the slot stays taken (BUSY) until the worker is really done, and that late plan is not
+published.  Every exception around planning becomes PLANNING_FAILED with its message: the
+node never dies on a request.
 
 Parameters (``PARAMETERS``): every PlannerParams field a user sets for planning (Table II,
 the comfort shape and ray grid, D_g bounds, sampler budgets, mouth depth, pose metric,
@@ -44,6 +48,7 @@ Defaults: ``config/planner.yaml`` (generated: ``--print-config``; a test keeps i
 
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import sys
@@ -71,9 +76,8 @@ from bite_transfer_planner.planner import METHODS, PLANNING_FAILED, SUCCESS, Pla
 NODE_NAME = "planner"
 # [s] the service waits (timeout or rrt_timeout) + sampling_timeout + this for the worker
 RESPONSE_MARGIN = 5.0
-AFTER_ANSWER_PAUSE = 0.02  # [s] the worker yields this long after answering, before publishing
+AFTER_ANSWER_PAUSE = 0.02  # [s] the publisher thread waits this long after an answer, before publishing
 EXECUTOR_THREADS = 4
-SWITCH_INTERVAL = 0.0005  # [s] sys.setswitchinterval of the node process (Python's default: 0.005)
 
 _DEFAULTS = PlannerParams()
 
@@ -263,13 +267,22 @@ def default_config_yaml() -> str:
     return "\n".join(lines) + "\n"
 
 
+@dataclass(frozen=True)
+class _Answer:
+    """A finished plan, for the service callback to convert (ros_conversions.result_to_response)."""
+
+    result: PlanResult
+    T_source_food: np.ndarray
+    stamp: object  # builtin_interfaces/Time
+
+
 @dataclass
 class _Job:
     problem: conv.PlanProblem
     started: float
     done: threading.Event
     lock: threading.Lock
-    response: PlanBite.Response | None = None
+    response: PlanBite.Response | _Answer | None = None
     abandoned: bool = False
     marks: dict = field(default_factory=dict)  # perf_counter() at each stage (debug log)
 
@@ -307,6 +320,9 @@ class PlannerNode(Node):
         self.create_subscription(MouthState, "/mouth_state", self._on_mouth, reliable, callback_group=topics)
 
         self._worker = threading.Thread(target=self._worker_loop, name="planner-worker", daemon=True)
+        self._published: queue.Queue = queue.Queue()
+        self._publisher = threading.Thread(target=self._publisher_loop, name="planner-publisher", daemon=True)
+        self._publisher.start()
         self._worker.start()
         self._service = self.create_service(PlanBite, "/plan_bite", self._on_plan_bite,
                                             callback_group=ReentrantCallbackGroup())
@@ -398,13 +414,22 @@ class PlannerNode(Node):
                 return response
         m = job.marks
         m["woken"] = time.perf_counter()
-        if "response" in m and "planned" in m:
+        answer = job.response
+        if isinstance(answer, _Answer):
+            # The messages are built here, by the thread that sends them, right before rclpy
+            # serialises them (not by the worker: they would go cold on its core meanwhile).
+            try:
+                answer = conv.result_to_response(answer.result, answer.T_source_food, answer.stamp, response)
+            except Exception as exc:  # never die on a result
+                answer = self._failed(f"could not convert the plan: {type(exc).__name__}: {exc}")
+                self.get_logger().error(f"{answer.message}\n{traceback.format_exc()}")
+            m["response"] = time.perf_counter()
             self.get_logger().debug(
                 f"service overhead [ms]: convert {1e3 * (m['queued'] - m['received']):.2f}, hand-off "
-                f"{1e3 * (m['start'] - m['queued']):.2f}, response {1e3 * (m['response'] - m['planned']):.2f}, "
-                f"wake {1e3 * (m['woken'] - m['response']):.2f} (received at {m['received']:.6f}, "
-                f"answered at {m['woken']:.6f} [perf_counter s])")
-        return job.response
+                f"{1e3 * (m['start'] - m['queued']):.2f}, wake {1e3 * (m['woken'] - m['planned']):.2f}, "
+                f"response {1e3 * (m['response'] - m['woken']):.2f} (received at {m['received']:.6f}, "
+                f"answered at {m['response']:.6f} [perf_counter s])")
+        return answer
 
     # --- worker -------------------------------------------------------------------------
     def _worker_loop(self) -> None:
@@ -428,15 +453,23 @@ class PlannerNode(Node):
                     resp = self._failed(f"{type(exc).__name__}: {exc}")
                 self._finish(job, resp)
                 if after is not None:
-                    # Answer first: give the waiting service thread the GIL, then publish and log.
-                    time.sleep(AFTER_ANSWER_PAUSE)
-                    try:
-                        after()
-                    except Exception as exc:
-                        self.get_logger().error(f"publishing the plan failed: {exc}\n{traceback.format_exc()}")
+                    self._published.put(after)
         finally:
             if planner is not None:
                 planner.close()
+
+    def _publisher_loop(self) -> None:
+        """Publish and log finished plans, in order, off the worker (it takes the next job at once)."""
+        while True:
+            after = self._published.get()
+            if after is None:
+                break
+            # Answer first: leave the GIL to the service thread sending the response.
+            time.sleep(AFTER_ANSWER_PAUSE)
+            try:
+                after()
+            except Exception as exc:
+                self.get_logger().error(f"publishing the plan failed: {exc}\n{traceback.format_exc()}")
 
     def _make_planner(self):
         from bite_transfer_planner.planner import BitePlanner
@@ -445,6 +478,7 @@ class PlannerNode(Node):
             t0 = time.perf_counter()
             planner = BitePlanner()
             self.get_logger().info(f"planner ready ({time.perf_counter() - t0:.2f} s to load the robot)")
+            gc.freeze()  # the robot model lives as long as the node (see main)
             return planner
         except Exception as exc:
             self.get_logger().error(f"could not create the BitePlanner: {exc}\n{traceback.format_exc()}")
@@ -455,7 +489,8 @@ class PlannerNode(Node):
         return PlanBite.Response(status=PlanBite.Response.PLANNING_FAILED, message=message)
 
     def _run(self, planner, job: _Job):
-        """Plan ``job``; return (response, what to do once it is answered: publish and log)."""
+        """Plan ``job``; return (the answer: a response, or the _Answer the service callback
+        turns into one; what to do once it is answered: publish and log)."""
         prob = job.problem
         if prob.start_q is not None:
             lo, hi = planner.robot.lower, planner.robot.upper
@@ -476,8 +511,7 @@ class PlannerNode(Node):
         if result.status == SUCCESS and result.plan is None:
             result = PlanResult(PLANNING_FAILED, "planner reported SUCCESS without a plan", timings=result.timings)
         stamp = self.get_clock().now().to_msg()
-        resp = conv.result_to_response(result, prob.T_source_food, stamp)
-        job.marks["response"] = time.perf_counter()
+        answer = _Answer(result, prob.T_source_food, stamp)
 
         def after():
             log = self.get_logger()
@@ -492,12 +526,12 @@ class PlannerNode(Node):
             with job.lock:
                 publish = not job.abandoned and result.status == SUCCESS
             if publish:
-                self._plan_pub.publish(resp.plan)
+                self._plan_pub.publish(conv.plan_to_msg(result.plan, result.timings, prob.T_source_food, stamp))
                 self._marker_pub.publish(conv.plan_markers(prob.scene, result, stamp))
 
-        return resp, after
+        return answer, after
 
-    def _finish(self, job: _Job, resp: PlanBite.Response) -> None:
+    def _finish(self, job: _Job, resp) -> None:
         with job.lock:
             job.response = resp
         with self._slot_lock:
@@ -517,6 +551,8 @@ class PlannerNode(Node):
             job.done.set()
         self._jobs.put(None)
         self._worker.join(timeout=2.0)
+        self._published.put(None)
+        self._publisher.join(timeout=2.0)
 
 
 def main(args=None) -> None:
@@ -524,10 +560,6 @@ def main(args=None) -> None:
     if argv[:1] == ["--print-config"]:
         print(default_config_yaml(), end="")
         return
-    # Several threads share the GIL (executor, service waits, the planning worker): hand it over
-    # every 0.5 ms instead of 5 ms so that answers, parameter calls and BUSY replies are not
-    # held up by a thread in the middle of Python work.
-    sys.setswitchinterval(SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None
     executor = None
@@ -535,6 +567,11 @@ def main(args=None) -> None:
         node = PlannerNode()
         executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
         executor.add_node(node)
+        # Everything loaded so far (rclpy, numpy, pybullet, the robot) lives for the whole run:
+        # keep it out of the garbage collector's scans, so that a collection while a request
+        # is converted does not walk the whole heap.
+        gc.collect()
+        gc.freeze()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
