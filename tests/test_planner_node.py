@@ -321,6 +321,39 @@ def test_latest_food_and_mouth_are_used(node):
                 break
             rclpy.spin_once(node, timeout_sec=0.1)
         assert resp.message.startswith("food (latest /food_geometry): food.mesh.vertices"), resp.message
+        # The mouth stream stops: once the latest /mouth_state is older than mouth_max_age
+        # (1 s by default, unstamped: since receipt), a request without a mouth is refused...
+        node.destroy_timer(timer)
+        no_mouth = conv.request_from_scene(scene)
+        no_mouth.mouth = MouthState()
+        time.sleep(1.3)
+        resp = call(node, client, no_mouth)
+        assert resp.status == PlanBite.Response.INVALID_REQUEST
+        assert resp.message.startswith("mouth (latest /mouth_state): ") and "mouth_max_age 1 s" in resp.message, \
+            resp.message
+        # ... also when it keeps coming but its header.stamp is 3 s old ...
+        old_msg = conv.mouth_to_msg(mouth, t_bm)
+        old_msg.header.stamp = (node.get_clock().now() - rclpy.duration.Duration(seconds=3.0)).to_msg()
+        timer = node.create_timer(0.05, lambda: mouth_pub.publish(old_msg))
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            resp = call(node, client, no_mouth)
+            if "by its header.stamp" in resp.message:
+                break
+        assert resp.status == PlanBite.Response.INVALID_REQUEST and "old by its header.stamp" in resp.message, \
+            resp.message
+        # ... and a fresh one is used again.
+        node.destroy_timer(timer)
+        timer = node.create_timer(0.05, lambda: mouth_pub.publish(mouth_msg))
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            resp = call(node, client, no_mouth)
+            if resp.status != PlanBite.Response.INVALID_REQUEST:
+                break
+        assert resp.status == PlanBite.Response.SUCCESS, resp.message
+        assert final_pose_is_feasible(used, resp.plan)
         node.destroy_timer(timer)
         node.destroy_publisher(food_pub)
         node.destroy_publisher(mouth_pub)

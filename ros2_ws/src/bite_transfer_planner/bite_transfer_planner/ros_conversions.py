@@ -347,6 +347,30 @@ def mouth_is_empty(msg: MouthState) -> bool:
     return msg.width == 0.0 and msg.height == 0.0
 
 
+def message_age(stamp, now_ns: int, received: float, now: float) -> tuple[float, str]:
+    """(age [s], what it is measured by) of a received message: by its header ``stamp``
+    (builtin_interfaces/Time) against ``now_ns`` [ns] of the same clock when the stamp is set,
+    else by ``now - received`` [s, monotonic].  Negative: stamped in the future."""
+    if stamp.sec or stamp.nanosec:
+        return (int(now_ns) - (int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))) * 1e-9, "header.stamp"
+    return float(now) - float(received), "time since it was received"
+
+
+def mouth_age_error(stamp, now_ns: int, received: float, now: float, max_age: float) -> str | None:
+    """Why the latest /mouth_state is too old (or stamped too far in the future) to plan
+    with, or None; ``max_age`` [s], 0 = no limit."""
+    if max_age <= 0:
+        return None
+    age, basis = message_age(stamp, now_ns, received, now)
+    if age > max_age:
+        return (f"mouth (latest /mouth_state): {age:.2f} s old by its {basis}, more than mouth_max_age "
+                f"{max_age:g} s (is the mouth tracker running?)")
+    if -age > max_age:
+        return (f"mouth (latest /mouth_state): header.stamp {-age:.2f} s in the future, more than "
+                f"mouth_max_age {max_age:g} s (clocks out of step?)")
+    return None
+
+
 def mouth_from_msg(msg: MouthState, depth: float, prefix: str = "mouth",
                    require_detected: bool = False) -> tuple[MouthModel, np.ndarray]:
     """MouthState -> (MouthModel(width, height, depth), T_base_mouth (4, 4)).

@@ -53,3 +53,4 @@ planner:
     learned_threshold: 0.8  # learned sampler: accept a goal above this predicted probability
     default_method: ce  # method when a request leaves it empty: ce, comfort, efficiency, distance, fixed
     default_timeout: 0.0  # total planning budget when a request leaves its timeout 0; 0 = the planner's own budgets (sampling_timeout, then rrt_timeout for the h-BiRRT) [s]
+    mouth_max_age: 1.0  # a request without a mouth is refused when the latest /mouth_state is older than this (by its header.stamp, or since receipt when unstamped); 0 = no limit [s]

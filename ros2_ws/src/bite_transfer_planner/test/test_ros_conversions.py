@@ -313,3 +313,40 @@ def test_fast_message_builders_equal_the_plain_ones():
     plan.joint_trajectory.points = fast_t
     assert deserialize_message(serialize_message(plan), BitePlan) == BitePlan(
         food_poses=plain, joint_trajectory=plan.joint_trajectory.__class__(points=plain_t))
+
+
+def test_fast_bite_plan_shell_equals_the_plain_one():
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    poses = conv._pose_msgs_plain([[0.1, 0.2, 0.3]] * 3, [[0.0, 0.0, 0.0, 1.0]] * 3)
+    points = conv._traj_points_plain([[0.1] * 7] * 2, [0.0, 1.5])
+    values = (0.04, 0.9, 0.31, 1.8, 0.07, 0.002, 0.45)
+    for stamp in (None, Time(sec=12, nanosec=345)):
+        fast = conv._bite_plan_fast("comfort", poses[:2], poses[2:], points, values, stamp)
+        plain = conv._bite_plan_plain("comfort", poses[:2], poses[2:], points, values, stamp)
+        assert fast == plain
+        assert deserialize_message(serialize_message(fast), BitePlan) == plain
+        assert fast.header.frame_id == fast.joint_trajectory.header.frame_id == "base"
+        assert list(fast.joint_trajectory.joint_names) == list(conv.ARM_JOINTS)
+
+
+def test_mouth_age_by_stamp_or_receipt():
+    from builtin_interfaces.msg import Time
+
+    now_ns = 1_000 * 10**9
+    # Stamped: the stamp decides, whatever the receipt time.
+    age, basis = conv.message_age(Time(sec=998, nanosec=500_000_000), now_ns, received=50.0, now=50.0)
+    assert age == pytest.approx(1.5) and basis == "header.stamp"
+    # Unstamped: time since it was received.
+    age, basis = conv.message_age(Time(), now_ns, received=48.0, now=50.25)
+    assert age == pytest.approx(2.25) and "received" in basis
+    assert conv.mouth_age_error(Time(sec=999, nanosec=600_000_000), now_ns, 0.0, 0.0, 1.0) is None
+    stale = conv.mouth_age_error(Time(sec=997), now_ns, 0.0, 0.0, 1.0)
+    assert stale.startswith("mouth (latest /mouth_state): 3.00 s old by its header.stamp")
+    assert "mouth_max_age 1 s" in stale
+    future = conv.mouth_age_error(Time(sec=1_005), now_ns, 0.0, 0.0, 1.0)
+    assert "5.00 s in the future" in future
+    assert conv.mouth_age_error(Time(sec=1), now_ns, 0.0, 0.0, 0.0) is None  # 0 = no limit
+    assert conv.mouth_age_error(Time(), now_ns, 10.0, 12.5, 2.0).startswith(
+        "mouth (latest /mouth_state): 2.50 s old by its time since it was received")

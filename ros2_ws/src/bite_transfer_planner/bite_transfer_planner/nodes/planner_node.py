@@ -8,7 +8,8 @@ Interfaces (ARCHITECTURE.md "Node graph"):
   field -> INVALID_REQUEST naming it), plan (planner.BitePlanner.plan: Algorithms 1-2), answer
   with the plan and the alternatives.  A request whose food has no mesh, or whose mouth has
   width = height = 0, uses the latest /food_geometry or /mouth_state (INVALID_REQUEST when
-  there is none).
+  there is none, or when that mouth is more than ``mouth_max_age`` s old: the face moves, and
+  a bite planned for where it was is not safe).
 * subscribes ``/food_geometry`` (reliable, transient local, depth 1: the perception result is
   latched) and ``/mouth_state`` (reliable, depth 1, volatile; no deadline is requested, so
   publishers with or without one are compatible).
@@ -36,13 +37,14 @@ node never dies on a request.
 
 Parameters (``PARAMETERS``): every PlannerParams field a user sets for planning (Table II,
 the comfort shape and ray grid, D_g bounds, sampler budgets, mouth depth, pose metric,
-h-BiRRT budgets and trajectory timing), plus ``default_method`` and ``default_timeout`` [s]
-(0: the planner's own budgets).  Each has a ParameterDescriptor with its description, unit
-and range (double arrays and booleans: no range); a change is validated by building a
-PlannerParams from the result (its ValueError is the reason given back) and applies from the
-next request on.  The mouth's width and height always come from the MouthState, the
-multi-bite fields belong to the feeding coordinator (NOT_PARAMETERS).  PlannerParams fields
-added later get a parameter automatically (description from their comment in params.py).
+h-BiRRT budgets and trajectory timing), plus ``default_method``, ``default_timeout`` [s]
+(0: the planner's own budgets) and ``mouth_max_age`` [s] (0: no limit).  Each has a
+ParameterDescriptor with its description, unit and range (double arrays and booleans: no
+range); a change is validated by building a PlannerParams from the result (its ValueError
+is the reason given back) and applies from the next request on.  The mouth's width and
+height always come from the MouthState, the multi-bite fields belong to the feeding
+coordinator (NOT_PARAMETERS).  PlannerParams fields added later get a parameter
+automatically (description from their comment in params.py).
 Defaults: ``config/planner.yaml`` (generated: ``--print-config``; a test keeps it in step).
 """
 
@@ -97,6 +99,8 @@ class ParamSpec:
             return "ce"
         if self.name == "default_timeout":
             return 0.0
+        if self.name == "mouth_max_age":
+            return 1.0
         v = getattr(_DEFAULTS, self.name)
         return [float(x) for x in v] if isinstance(v, tuple) else v
 
@@ -161,8 +165,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("default_method", f"method when a request leaves it empty: {', '.join(METHODS)}"),
     ParamSpec("default_timeout", "total planning budget when a request leaves its timeout 0; 0 = the "
               "planner's own budgets (sampling_timeout, then rrt_timeout for the h-BiRRT) [s]", 0.0, 3600.0),
+    ParamSpec("mouth_max_age", "a request without a mouth is refused when the latest /mouth_state is older "
+              "than this (by its header.stamp, or since receipt when unstamped); 0 = no limit [s]", 0.0, 3600.0),
 )
-NODE_ONLY = ("default_method", "default_timeout")
+NODE_ONLY = ("default_method", "default_timeout", "mouth_max_age")
 # PlannerParams fields that are not node parameters, and why (see the module docstring).
 NOT_PARAMETERS = ("mouth_width", "mouth_height", "min_remaining_fraction", "max_bites", "extra")
 
@@ -203,7 +209,8 @@ def _automatic_specs(explicit: tuple[ParamSpec, ...]) -> tuple[ParamSpec, ...]:
     return tuple(out)
 
 
-PARAMETERS = PARAMETERS[:-2] + _automatic_specs(PARAMETERS) + PARAMETERS[-2:]
+PARAMETERS = (tuple(s for s in PARAMETERS if s.name not in NODE_ONLY) + _automatic_specs(PARAMETERS)
+              + tuple(s for s in PARAMETERS if s.name in NODE_ONLY))
 PLANNER_FIELDS = tuple(s.name for s in PARAMETERS if s.name not in NODE_ONLY)
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -237,6 +244,8 @@ def check_node_value(name: str, value) -> str | None:
         return f"default_method: unknown '{value}', expected one of {', '.join(METHODS)}"
     if name == "default_timeout" and not (math.isfinite(value) and value >= 0):
         return f"default_timeout: must be a number of seconds >= 0 (0 = the planner's budgets), got {value!r}"
+    if name == "mouth_max_age" and not (math.isfinite(value) and value >= 0):
+        return f"mouth_max_age: must be a number of seconds >= 0 (0 = no limit), got {value!r}"
     return None
 
 
@@ -300,11 +309,13 @@ class PlannerNode(Node):
         self._params = params_from_values(values)  # raises ValueError with the reason
         self._default_method = values["default_method"]
         self._default_timeout = float(values["default_timeout"])
+        self._mouth_max_age = float(values["mouth_max_age"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._latest_lock = threading.Lock()
         self._latest_food: conv.LatestFood | None = None
         self._latest_mouth: MouthState | None = None
+        self._mouth_received = 0.0  # [s] time.monotonic() when _latest_mouth arrived
         self._slot_lock = threading.Lock()
         self._job: _Job | None = None
         self._jobs: queue.Queue = queue.Queue()
@@ -348,6 +359,7 @@ class PlannerNode(Node):
         self._params = new
         self._default_method = values["default_method"]
         self._default_timeout = float(values["default_timeout"])
+        self._mouth_max_age = float(values["mouth_max_age"])
         return SetParametersResult(successful=True)
 
     @property
@@ -368,6 +380,7 @@ class PlannerNode(Node):
     def _on_mouth(self, msg: MouthState) -> None:
         with self._latest_lock:
             self._latest_mouth = msg
+            self._mouth_received = time.monotonic()
 
     # --- service ------------------------------------------------------------------------
     def _on_plan_bite(self, request: PlanBite.Request, response: PlanBite.Response) -> PlanBite.Response:
@@ -375,6 +388,12 @@ class PlannerNode(Node):
         try:
             with self._latest_lock:
                 latest_food, latest_mouth = self._latest_food, self._latest_mouth
+                received = self._mouth_received
+            if latest_mouth is not None and conv.mouth_is_empty(request.mouth):
+                stale = conv.mouth_age_error(latest_mouth.header.stamp, self.get_clock().now().nanoseconds,
+                                             received, time.monotonic(), self._mouth_max_age)
+                if stale:
+                    raise ValueError(stale)
             problem = conv.request_to_problem(request, self._params, self._default_method,
                                               self._default_timeout, latest_food, latest_mouth)
         except ValueError as exc:
