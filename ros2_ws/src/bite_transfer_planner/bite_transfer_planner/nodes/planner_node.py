@@ -29,8 +29,8 @@ and closed only there); a publisher thread publishes and logs each finished plan
 AFTER_ANSWER_PAUSE s after its answer, so the worker can take the next request at once.
 Parameter services, subscriptions (their own mutually exclusive group) and further requests
 run on the other executor threads meanwhile.  Python's default GIL switch interval is kept:
-a parameter get takes a median 4.5 ms during a plan, and a 0.5 ms interval did not make it
-faster but made planning about 3 % slower.  If the wait runs out the caller gets TIMEOUT;
+a parameter get takes a median 4.5 ms during a plan (4.0 ms with a 0.5 ms interval, which
+made planning about 3 % slower).  If the wait runs out the caller gets TIMEOUT;
 the slot stays taken (BUSY) until the worker is really done, and that late plan is not
 published.  Every exception around planning becomes PLANNING_FAILED with its message: the
 node never dies on a request.
