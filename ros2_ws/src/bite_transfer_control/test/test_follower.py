@@ -1,0 +1,131 @@
+"""The trajectory follower: bounded speeds, constant speed along the path, the follow radius,
+the goal tolerance, a mouth that moves during the bite, a real planner path, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from bite_transfer_control.follower import FollowerParams, TrajectoryFollower, densify, pose_distance
+from scipy.spatial.transform import Rotation
+
+
+def pose(xyz, rotvec=(0.0, 0.0, 0.0)) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+    t[:3, 3] = xyz
+    return t
+
+
+MOUTH = pose([0.6, 0.0, 0.5], [0.0, np.pi / 2, 0.0])  # base -> mouth
+# fork_tip waypoints relative to the mouth: 20 cm out, then into the mouth, turning 60 degrees
+WAYPOINTS = np.stack([pose([0.05, 0.10, 0.20], [0.0, 0.0, 0.0]),
+                      pose([0.02, 0.04, 0.12], [0.3, 0.0, 0.2]),
+                      pose([0.0, 0.0, 0.05], [0.6, 0.2, 0.4]),
+                      pose([0.0, 0.0, -0.01], [0.9, 0.3, 0.5])])
+
+
+def simulate(follower, start, mouth_at, dt=0.01, t_max=30.0):
+    """Integrate the commanded twist (a perfect velocity-controlled arm); return the poses,
+    commands and times."""
+    t_fork = start.copy()
+    poses, cmds, times = [], [], []
+    for k in range(int(t_max / dt)):
+        now = k * dt
+        cmd = follower.step(t_fork, mouth_at(now), dt)
+        poses.append(t_fork.copy())
+        cmds.append(cmd)
+        times.append(now)
+        if cmd.done:
+            break
+        t_fork[:3, 3] += cmd.twist[:3] * dt
+        t_fork[:3, :3] = Rotation.from_rotvec(cmd.twist[3:] * dt).as_matrix() @ t_fork[:3, :3]
+    return poses, cmds, np.array(times)
+
+
+def test_densify_keeps_the_waypoints_and_bounds_the_gaps():
+    path = densify(WAYPOINTS, 0.005, 0.05)
+    gaps = [pose_distance(a, b, 0.05) for a, b in zip(path[:-1], path[1:])]
+    assert max(gaps) <= 0.005 + 1e-12
+    for w in WAYPOINTS:  # every waypoint is on the densified path
+        assert min(np.abs(p - w).max() for p in path) < 1e-12
+
+
+def test_follows_with_bounded_then_constant_speed_and_stops_at_the_goal():
+    params = FollowerParams(max_linear_speed=0.05, max_angular_speed=0.5)
+    follower = TrajectoryFollower(WAYPOINTS, params)
+    start = MOUTH @ WAYPOINTS[0]
+    poses, cmds, times = simulate(follower, start, lambda t: MOUTH)
+    assert cmds[-1].done and cmds[-1].progress == 1.0
+    speeds = np.array([np.linalg.norm(c.twist[:3]) for c in cmds])
+    rates = np.array([np.linalg.norm(c.twist[3:]) for c in cmds])
+    assert speeds.max() <= 0.05 * (1 + 1e-9) and rates.max() <= 0.5 * (1 + 1e-9)
+    # the fixed speed along the path: all but the final approach at v_max
+    on_path = np.array([c.target < len(follower.path) - 1 for c in cmds[:-1]])
+    assert np.median(speeds[:-1][on_path]) == pytest.approx(0.05, rel=1e-6)
+    # time ~ path length / speed (plus the slow-down at the goal)
+    assert follower.length / 0.05 <= times[-1] <= follower.length / 0.05 + 2.0
+    final = np.linalg.inv(MOUTH) @ poses[-1]
+    assert np.linalg.norm(final[:3, 3] - WAYPOINTS[-1][:3, 3]) <= params.goal_tolerance
+    # close to the path all along: within the follow radius plus one tick of motion
+    path_pts = (MOUTH @ follower.path)[:, :3, 3]
+    dev = [np.min(np.linalg.norm(path_pts - p[:3, 3], axis=1)) for p in poses]
+    assert max(dev) <= params.follow_radius + 0.05 * 0.01 + 1e-9
+    progress = np.array([c.progress for c in cmds])
+    assert np.all(np.diff(progress) >= 0.0)  # it only moves forward
+    assert cmds[0].distance_to_goal == pytest.approx(np.linalg.norm(WAYPOINTS[-1][:3, 3] - WAYPOINTS[0][:3, 3]))
+
+
+def test_waypoints_move_with_the_mouth():
+    follower = TrajectoryFollower(WAYPOINTS)
+    moved = pose([0.02, -0.015, 0.01]) @ MOUTH  # the head moves 2.7 cm after 2 s
+
+    def mouth_at(t):
+        return MOUTH if t < 2.0 else moved
+
+    poses, cmds, _ = simulate(follower, MOUTH @ WAYPOINTS[0], mouth_at)
+    assert cmds[-1].done
+    final = np.linalg.inv(moved) @ poses[-1]  # relative to where the mouth is now
+    assert np.linalg.norm(final[:3, 3] - WAYPOINTS[-1][:3, 3]) <= FollowerParams().goal_tolerance
+    rot = Rotation.from_matrix(final[:3, :3].T @ WAYPOINTS[-1][:3, :3]).magnitude()
+    assert rot <= FollowerParams().goal_angle_tolerance
+    speeds = [np.linalg.norm(c.twist[:3]) for c in cmds]
+    assert max(speeds) <= FollowerParams().max_linear_speed * (1 + 1e-9)  # the jump does not speed it up
+
+
+def test_follows_a_real_planner_path():
+    from bite_transfer_planner.planner import BitePlanner
+    from bite_transfer_planner.scene import Scene
+
+    scene = Scene.build("carrot", "vertical")
+    with BitePlanner() as planner:
+        result = planner.plan(scene, "ce", seed=0)
+    assert result.plan is not None, result.message
+    t_mouth_fork = np.linalg.inv(scene.T_base_mouth) @ np.asarray(result.plan.fork_poses)
+    follower = TrajectoryFollower(t_mouth_fork)
+    poses, cmds, times = simulate(follower, scene.T_base_mouth @ t_mouth_fork[0], lambda t: scene.T_base_mouth,
+                                  t_max=60.0)
+    assert cmds[-1].done, f"not done after {times[-1]:.1f} s, {cmds[-1].distance_to_goal:.4f} m to go"
+    final = np.linalg.inv(scene.T_base_mouth) @ poses[-1]
+    assert np.linalg.norm(final[:3, 3] - t_mouth_fork[-1][:3, 3]) <= FollowerParams().goal_tolerance
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="waypoints"):
+        TrajectoryFollower(np.zeros((0, 4, 4)))
+    bad = WAYPOINTS.copy()
+    bad[1, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        TrajectoryFollower(bad)
+    sheared = WAYPOINTS.copy()
+    sheared[2, :3, :3] *= 1.1
+    with pytest.raises(ValueError, match="not a rigid transform"):
+        TrajectoryFollower(sheared)
+    follower = TrajectoryFollower(WAYPOINTS)
+    with pytest.raises(ValueError, match="T_base_mouth"):
+        follower.step(MOUTH @ WAYPOINTS[0], np.full((4, 4), np.nan))
+    with pytest.raises(ValueError, match="dt"):
+        follower.step(MOUTH @ WAYPOINTS[0], MOUTH, -0.01)
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        FollowerParams(goal_tolerance=0.02, follow_radius=0.01)
+    with pytest.raises(ValueError, match="max_linear_speed"):
+        FollowerParams(max_linear_speed=0.0)
