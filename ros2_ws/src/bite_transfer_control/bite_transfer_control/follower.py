@@ -9,15 +9,17 @@ path moves with the person's head ("Our trajectory waypoints are adjusted relati
 * ``densify``: the waypoints interpolated (straight lines, slerp) so consecutive targets are
   at most ``spacing`` [m] apart in the pose metric (position + rotation_weight x angle): "an
   interpolated waypoint for each time step ... bounded by the max velocity norm".
-* ``TrajectoryFollower.step(T_base_fork, T_base_mouth, dt)``: the target index advances while the
-  fork is within ``follow_radius`` [m] and ``follow_angle`` [rad] of the current target ("We
-  proceed to the next waypoint when the end effector comes within a 'follow' radius"); the
-  twist is a proportional command toward the target ("a proportional (P) controller ... was
-  sufficient"), scaled up to the constant speed ``max_linear_speed`` on the way ("we fix the
-  velocity norm in end effector space along the trajectory") and proportional only for the
-  last target, where it slows down to stop; linear speed <= max_linear_speed and angular
-  speed <= max_angular_speed at every tick.  The bite is done when the fork is within
-  ``goal_tolerance`` [m] and ``goal_angle_tolerance`` [rad] of the last waypoint.
+* ``TrajectoryFollower``: a timing law over the densified path (each segment takes the longer
+  of its translation at ``max_linear_speed`` and its rotation at ``max_angular_speed``: "we fix
+  the velocity norm in end effector space along the trajectory", slower only where the
+  rotation bounds it); a reference pose runs along it while the fork is within
+  ``follow_radius`` [m] and ``follow_angle`` [rad] of it ("We proceed to the next waypoint when
+  the end effector comes within a 'follow' radius"), and waits otherwise.  ``step(T_base_fork,
+  T_base_mouth, dt)`` returns the reference's velocity plus a proportional correction toward
+  it ("a proportional (P) controller ... was sufficient"), clamped so that linear speed <=
+  max_linear_speed and angular speed <= max_angular_speed at every tick.  The bite is done
+  when the reference has reached the end and the fork is within ``goal_tolerance`` [m] and
+  ``goal_angle_tolerance`` [rad] of the last waypoint.
 
 Frames: twists are (vx, vy, vz, wx, wy, wz) of the fork_tip frame's origin, in base [m/s,
 rad/s]; poses (4, 4) homogeneous transforms.  Bad input (non-finite, not a rigid transform)
@@ -58,9 +60,9 @@ class FollowerParams:
 
 @dataclass(frozen=True)
 class FollowerCommand:
-    """One tick: twist (6,) [m/s, rad/s] in base; done; progress in [0, 1] (arc length of the
-    mouth-relative path covered); distance_to_goal [m] from the fork to the last waypoint;
-    target index into the densified path."""
+    """One tick: twist (6,) [m/s, rad/s] in base; done; progress in [0, 1] (the reference's share
+    of the path's duration, never decreasing); distance_to_goal [m] from the fork to the last
+    waypoint; target: index of the densified pose the reference has passed."""
 
     twist: np.ndarray
     done: bool
@@ -108,60 +110,93 @@ def densify(waypoints, spacing: float, rotation_weight: float = 0.05) -> np.ndar
 
 
 class TrajectoryFollower:
-    """Follow mouth-relative fork_tip waypoints (L, 4, 4) with bounded velocity."""
+    """Follow mouth-relative fork_tip waypoints (L, 4, 4) with bounded velocity.
+
+    The densified path gets a timing law: each segment takes max(|dp| / max_linear_speed,
+    angle / max_angular_speed), so the fork moves at the fixed speed where it translates and
+    slower only where the rotation limits it.  A reference pose runs along the path in that
+    time, but only while the fork is within ``follow_radius`` and ``follow_angle`` of it (the
+    paper's follow radius: a fork held back, e.g. by the admittance filter, is waited for).
+    The command is the reference's own velocity (feed-forward) plus a proportional correction
+    toward the reference, clamped to the speed bounds."""
 
     def __init__(self, T_mouth_fork, params: FollowerParams | None = None):
         self.params = params or FollowerParams()
         p = self.params
         self.path = densify(T_mouth_fork, p.spacing, p.rotation_weight)
-        gaps = np.linalg.norm(np.diff(self.path[:, :3, 3], axis=0), axis=1)
-        self._arc = np.concatenate([[0.0], np.cumsum(gaps)])  # [m] arc length at each target
+        dpos = np.diff(self.path[:, :3, 3], axis=0)  # (M-1, 3) mouth frame
+        rel = np.einsum("nji,njk->nik", self.path[:-1, :3, :3], self.path[1:, :3, :3])  # R_k^T R_k+1
+        self._body_rotvec = Rotation.from_matrix(rel).as_rotvec() if len(rel) else np.zeros((0, 3))
+        gaps = np.linalg.norm(dpos, axis=1)
+        angles = np.linalg.norm(self._body_rotvec, axis=1)
+        self._durations = np.maximum(np.maximum(gaps / p.max_linear_speed, angles / p.max_angular_speed), 1e-9)
+        self._dpos = dpos
+        self._times = np.concatenate([[0.0], np.cumsum(self._durations)])  # [s] reference time at each pose
+        self._arc = np.concatenate([[0.0], np.cumsum(gaps)])
+        self.s = 0.0  # [s] reference time along the path
         self.target = 0
-        self._progress = 0.0
 
     @property
     def length(self) -> float:
         """Path length [m] (positions, mouth frame)."""
         return float(self._arc[-1])
 
-    def step(self, T_base_fork, T_base_mouth, dt: float | None = None) -> FollowerCommand:
+    @property
+    def duration(self) -> float:
+        """Time the timing law needs for the whole path at the bounds [s]."""
+        return float(self._times[-1])
+
+    def reference(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pose (4, 4), linear velocity (3,) [m/s], angular velocity (3,) [rad/s]) of the
+        reference at time s [s], all in the MOUTH frame (velocities 0 at the end)."""
+        if len(self._durations) == 0 or s >= self._times[-1]:
+            return self.path[-1].copy(), np.zeros(3), np.zeros(3)
+        k = int(np.clip(np.searchsorted(self._times, s, side="right") - 1, 0, len(self._durations) - 1))
+        u = (s - self._times[k]) / self._durations[k]
+        t = np.eye(4)
+        r_k = self.path[k, :3, :3]
+        t[:3, :3] = r_k @ Rotation.from_rotvec(u * self._body_rotvec[k]).as_matrix()
+        t[:3, 3] = self.path[k, :3, 3] + u * self._dpos[k]
+        return t, self._dpos[k] / self._durations[k], r_k @ self._body_rotvec[k] / self._durations[k]
+
+    def step(self, T_base_fork, T_base_mouth, dt: float) -> FollowerCommand:
         """The command for the fork_tip pose ``T_base_fork`` with the mouth at ``T_base_mouth``
-        (both (4, 4), base). ``dt`` [s] (optional): the tick, to avoid overshooting a target."""
+        (both (4, 4), base), for a control tick of dt [s]."""
         p = self.params
         t_fork = _check_transforms(T_base_fork, "T_base_fork")
         t_mouth = _check_transforms(T_base_mouth, "T_base_mouth")
-        if dt is not None and not (np.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt: must be a finite time step > 0 [s], got {dt!r}")
-        last = len(self.path) - 1
-        targets = t_mouth @ self.path
-        while self.target < last:
-            dp, ang = self._error(t_fork, targets[self.target])
-            if np.linalg.norm(dp) > p.follow_radius or ang > p.follow_angle:
-                break
-            self.target += 1
-        goal_dp, goal_ang = self._error(t_fork, targets[last])
+        end = self.duration
+        ref, v_ref, w_ref = self.reference(self.s)
+        dp, ang = self._error(t_fork, t_mouth @ ref)
+        if np.linalg.norm(dp) <= p.follow_radius and ang <= p.follow_angle and self.s < end:
+            self.s = min(end, self.s + dt)  # the fork keeps up: the reference moves on
+            ref, v_ref, w_ref = self.reference(self.s)
+        else:  # the reference waits for the fork: no feed-forward, only the correction
+            v_ref, w_ref = np.zeros(3), np.zeros(3)
+        self.target = int(np.searchsorted(self._times, self.s, side="right") - 1)
+        goal_dp, goal_ang = self._error(t_fork, t_mouth @ self.path[-1])
         distance = float(np.linalg.norm(goal_dp))
-        if self.target == last and distance <= p.goal_tolerance and goal_ang <= p.goal_angle_tolerance:
-            return FollowerCommand(np.zeros(6), True, 1.0, distance, self.target)
-        dp, rotvec = self._error(t_fork, targets[self.target], vector=True)
-        v = p.kp_linear * dp
-        w = p.kp_angular * rotvec
+        progress = self.s / end if end > 0 else 1.0
+        if self.s >= end and distance <= p.goal_tolerance and goal_ang <= p.goal_angle_tolerance:
+            return FollowerCommand(np.zeros(6), True, 1.0, distance, len(self.path) - 1)
+        target = t_mouth @ ref
+        dp, rotvec = self._error(t_fork, target, vector=True)
+        r_mouth = t_mouth[:3, :3]
+        v = r_mouth @ v_ref + p.kp_linear * dp
+        w = r_mouth @ w_ref + p.kp_angular * rotvec
         speed = float(np.linalg.norm(v))
-        if self.target < last and speed > 0:
-            v *= p.max_linear_speed / speed  # constant speed along the path
-        elif speed > p.max_linear_speed:
+        if speed > p.max_linear_speed:
             v *= p.max_linear_speed / speed
-        if dt is not None:  # do not overshoot the (last) target within one tick
+        if self.s >= end:  # final approach: do not overshoot the goal within one tick
             gap = float(np.linalg.norm(dp))
-            if np.linalg.norm(v) * dt > gap and self.target == last:
+            if np.linalg.norm(v) * dt > gap:
                 v *= gap / (np.linalg.norm(v) * dt)
         rate = float(np.linalg.norm(w))
         if rate > p.max_angular_speed:
             w *= p.max_angular_speed / rate
-        covered = self._arc[self.target] - float(np.linalg.norm(dp))
-        if self.length > 0:  # reported progress never goes back (the distance to a new target can jump)
-            self._progress = max(self._progress, float(np.clip(covered / self.length, 0.0, 1.0)))
-        return FollowerCommand(np.concatenate([v, w]), False, self._progress, distance, self.target)
+        return FollowerCommand(np.concatenate([v, w]), False, float(progress), distance, self.target)
 
     @staticmethod
     def _error(t_fork: np.ndarray, t_target: np.ndarray, vector: bool = False):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bite_transfer_control.admittance import FORCE, PASS_THROUGH, AdmittanceFilter, AdmittanceParams, deadband
+from bite_transfer_control.kinematic import run_contact
 
 NOMINAL = np.array([0.01, -0.02, 0.03, 0.1, 0.0, -0.2])
 
@@ -76,24 +77,10 @@ def test_bad_twist_dt_and_params_are_refused():
         AdmittanceParams(kp=0.0, ki=0.0, kd=0.0)
 
 
-def simulate_contact(filt, steps=4000, dt=0.001, stiffness=200.0, push=0.02):
-    """The fork (x along +z toward the mouth interior is -z) pushed by the follower at ``push``
-    m/s into a spring-like mouth surface at z = 0: the force on the fork is +stiffness * depth
-    along +z (it pushes the fork back out).  Returns the force history [N]."""
-    z, forces = 0.002, []
-    nominal = np.array([0.0, 0.0, -push, 0.0, 0.0, 0.0])
-    for _ in range(steps):
-        f = np.array([0.0, 0.0, stiffness * max(0.0, -z)])
-        forces.append(f[2])
-        twist = filt.step(f, nominal, dt)[0] if filt is not None else nominal
-        z += twist[2] * dt
-    return np.array(forces)
-
-
 def test_closed_loop_keeps_the_contact_force_at_the_band_edge():
     p = AdmittanceParams(kp=0.05, force_threshold=0.25)
-    with_filter = simulate_contact(AdmittanceFilter(p))
-    without = simulate_contact(None)
+    _, with_filter = run_contact(AdmittanceFilter(p))
+    _, without = run_contact(None)
     assert without.max() > 5.0  # the follower alone keeps pushing: 200 N/m x 4 s x 0.02 m/s
     # with it, the force reaches the band edge and stays there, never more than one tick's
     # push (200 N/m x 0.02 m/s x 1 ms = 0.004 N) above it

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bite_transfer_control.follower import FollowerParams, TrajectoryFollower, densify, pose_distance
+from bite_transfer_control.kinematic import integrate_twist, run_follower
 from scipy.spatial.transform import Rotation
 
 
@@ -25,21 +26,8 @@ WAYPOINTS = np.stack([pose([0.05, 0.10, 0.20], [0.0, 0.0, 0.0]),
 
 
 def simulate(follower, start, mouth_at, dt=0.01, t_max=30.0):
-    """Integrate the commanded twist (a perfect velocity-controlled arm); return the poses,
-    commands and times."""
-    t_fork = start.copy()
-    poses, cmds, times = [], [], []
-    for k in range(int(t_max / dt)):
-        now = k * dt
-        cmd = follower.step(t_fork, mouth_at(now), dt)
-        poses.append(t_fork.copy())
-        cmds.append(cmd)
-        times.append(now)
-        if cmd.done:
-            break
-        t_fork[:3, 3] += cmd.twist[:3] * dt
-        t_fork[:3, :3] = Rotation.from_rotvec(cmd.twist[3:] * dt).as_matrix() @ t_fork[:3, :3]
-    return poses, cmds, np.array(times)
+    run = run_follower(follower, start, mouth_at, dt, t_max)
+    return list(run.forks), run.commands, run.times
 
 
 def test_densify_keeps_the_waypoints_and_bounds_the_gaps():
@@ -62,8 +50,9 @@ def test_follows_with_bounded_then_constant_speed_and_stops_at_the_goal():
     # the fixed speed along the path: all but the final approach at v_max
     on_path = np.array([c.target < len(follower.path) - 1 for c in cmds[:-1]])
     assert np.median(speeds[:-1][on_path]) == pytest.approx(0.05, rel=1e-6)
-    # time ~ path length / speed (plus the slow-down at the goal)
-    assert follower.length / 0.05 <= times[-1] <= follower.length / 0.05 + 2.0
+    # time ~ the timing law's duration (path length / speed where it translates), plus the stop
+    assert follower.duration >= follower.length / 0.05
+    assert follower.duration - 0.02 <= times[-1] <= follower.duration + 2.0
     final = np.linalg.inv(MOUTH) @ poses[-1]
     assert np.linalg.norm(final[:3, 3] - WAYPOINTS[-1][:3, 3]) <= params.goal_tolerance
     # close to the path all along: within the follow radius plus one tick of motion
@@ -122,10 +111,35 @@ def test_bad_input_is_refused():
         TrajectoryFollower(sheared)
     follower = TrajectoryFollower(WAYPOINTS)
     with pytest.raises(ValueError, match="T_base_mouth"):
-        follower.step(MOUTH @ WAYPOINTS[0], np.full((4, 4), np.nan))
+        follower.step(MOUTH @ WAYPOINTS[0], np.full((4, 4), np.nan), 0.01)
     with pytest.raises(ValueError, match="dt"):
         follower.step(MOUTH @ WAYPOINTS[0], MOUTH, -0.01)
     with pytest.raises(ValueError, match="goal_tolerance"):
         FollowerParams(goal_tolerance=0.02, follow_radius=0.01)
     with pytest.raises(ValueError, match="max_linear_speed"):
         FollowerParams(max_linear_speed=0.0)
+
+
+def test_integrate_twist_turns_about_the_fork_tip():
+    start = pose([0.1, 0.2, 0.3])
+    t = integrate_twist(start, [0.0, 0.0, 0.0, 0.0, 0.0, np.pi / 2], 1.0)
+    np.testing.assert_allclose(t[:3, 3], [0.1, 0.2, 0.3])  # the origin stays put
+    np.testing.assert_allclose(t[:3, :3], Rotation.from_rotvec([0, 0, np.pi / 2]).as_matrix(), atol=1e-12)
+    t = integrate_twist(start, [0.01, 0.0, -0.02, 0.0, 0.0, 0.0], 2.0)
+    np.testing.assert_allclose(t[:3, 3], [0.12, 0.2, 0.26])
+
+
+def test_the_reference_waits_for_a_fork_that_is_held_back():
+    """While the fork does not move (e.g. the admittance filter overrides the follower), the
+    reference stops within the follow radius of it; once released, the fork completes."""
+    follower = TrajectoryFollower(WAYPOINTS)
+    t_fork = MOUTH @ WAYPOINTS[0]
+    for _ in range(300):  # 3 s held at the start
+        cmd = follower.step(t_fork, MOUTH, 0.01)
+    ref_pos = (MOUTH @ follower.reference(follower.s)[0])[:3, 3]
+    assert np.linalg.norm(ref_pos - t_fork[:3, 3]) <= FollowerParams().follow_radius + 0.05 * 0.01
+    held_progress = cmd.progress
+    assert 0.0 < held_progress < 0.2
+    assert np.linalg.norm(cmd.twist[:3]) > 0.0  # it still asks to move on
+    run = run_follower(follower, t_fork, lambda t: MOUTH)
+    assert run.done and run.commands[0].progress == pytest.approx(held_progress, abs=0.01)
