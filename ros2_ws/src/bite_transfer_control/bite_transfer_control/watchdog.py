@@ -123,50 +123,63 @@ class Watchdog:
 
     # --- decisions ----------------------------------------------------------------------
     def _active(self, now: float) -> tuple[dict[str, str], list[str], dict]:
-        p = self.params
+        """({code: why} of the causes present now, warnings, figures)."""
         faults, warns, values = {}, [], {}
+        self._check_ft(now, faults, warns, values)
+        if self.mouth_required:
+            self._check_mouth(now, faults, values)
+        self._check_cmd(now, faults, values)
+        return faults, warns, values
+
+    def _check_ft(self, now: float, faults: dict, warns: list, values: dict) -> None:
+        p = self.params
         if self._ft is None:
             faults[FAULT_FT_STALE] = "no F/T reading yet"
-        else:
-            w, t = self._ft
-            age = now - t
-            values["ft_age"] = age
-            if age > p.ft_timeout:
-                faults[FAULT_FT_STALE] = f"last F/T reading {age:.3f} s old (limit {p.ft_timeout:g} s)"
-            if not np.all(np.isfinite(w)):
-                faults[FAULT_FT_INVALID] = "F/T reading is not 6 finite numbers"
-            elif self._tare is not None:
-                d = w - self._tare
-                force, torque = float(np.linalg.norm(d[:3])), float(np.linalg.norm(d[3:]))
-                values["force"], values["torque"] = force, torque
-                if force > p.max_force or torque > p.max_torque:
-                    faults[FAULT_FT_OVERLOAD] = (f"force {force:.2f} N (limit {p.max_force:g}), torque {torque:.3f} "
-                                                 f"N m (limit {p.max_torque:g}) beyond the tare")
-                elif force > p.warn_fraction * p.max_force or torque > p.warn_fraction * p.max_torque:
-                    warns.append(f"force {force:.2f} N, torque {torque:.3f} N m: above "
-                                 f"{100 * p.warn_fraction:.0f} % of a limit")
-        if self.mouth_required:
-            if self._mouth is None:
-                faults[FAULT_MOUTH_STALE] = "no /mouth_state during a bite"
-            else:
-                detected, t = self._mouth
-                age = now - t
-                values["mouth_age"] = age
-                if age > p.mouth_timeout:
-                    faults[FAULT_MOUTH_STALE] = f"last /mouth_state {age:.3f} s old (limit {p.mouth_timeout:g} s)"
-                elif not detected:
-                    faults[FAULT_MOUTH_LOST] = "the mouth is not detected"
-        if self._cmd is not None and now - self._cmd[1] <= p.cmd_timeout:
-            c, _ = self._cmd
-            if not np.all(np.isfinite(c)):
-                faults[FAULT_CMD_INVALID] = "commanded twist is not 6 finite numbers"
-            else:
-                v, w = float(np.linalg.norm(c[:3])), float(np.linalg.norm(c[3:]))
-                values["cmd_speed"], values["cmd_rate"] = v, w
-                if v > p.max_linear_speed * (1 + 1e-9) or w > p.max_angular_speed * (1 + 1e-9):
-                    faults[FAULT_CMD_OVERSPEED] = (f"commanded {v:.3f} m/s, {w:.3f} rad/s (limits "
-                                                   f"{p.max_linear_speed:g}, {p.max_angular_speed:g})")
-        return faults, warns, values
+            return
+        w, t = self._ft
+        values["ft_age"] = now - t
+        if now - t > p.ft_timeout:
+            faults[FAULT_FT_STALE] = f"last F/T reading {now - t:.3f} s old (limit {p.ft_timeout:g} s)"
+        if not np.all(np.isfinite(w)):
+            faults[FAULT_FT_INVALID] = "F/T reading is not 6 finite numbers"
+            return
+        if self._tare is None:
+            return
+        d = w - self._tare
+        force, torque = float(np.linalg.norm(d[:3])), float(np.linalg.norm(d[3:]))
+        values["force"], values["torque"] = force, torque
+        if force > p.max_force or torque > p.max_torque:
+            faults[FAULT_FT_OVERLOAD] = (f"force {force:.2f} N (limit {p.max_force:g}), torque {torque:.3f} "
+                                         f"N m (limit {p.max_torque:g}) beyond the tare")
+        elif force > p.warn_fraction * p.max_force or torque > p.warn_fraction * p.max_torque:
+            warns.append(f"force {force:.2f} N, torque {torque:.3f} N m: above {100 * p.warn_fraction:.0f} % "
+                         "of a limit")
+
+    def _check_mouth(self, now: float, faults: dict, values: dict) -> None:
+        if self._mouth is None:
+            faults[FAULT_MOUTH_STALE] = "no /mouth_state during a bite"
+            return
+        detected, t = self._mouth
+        values["mouth_age"] = now - t
+        if now - t > self.params.mouth_timeout:
+            faults[FAULT_MOUTH_STALE] = (f"last /mouth_state {now - t:.3f} s old "
+                                         f"(limit {self.params.mouth_timeout:g} s)")
+        elif not detected:
+            faults[FAULT_MOUTH_LOST] = "the mouth is not detected"
+
+    def _check_cmd(self, now: float, faults: dict, values: dict) -> None:
+        p = self.params
+        if self._cmd is None or now - self._cmd[1] > p.cmd_timeout:
+            return
+        c = self._cmd[0]
+        if not np.all(np.isfinite(c)):
+            faults[FAULT_CMD_INVALID] = "commanded twist is not 6 finite numbers"
+            return
+        v, w = float(np.linalg.norm(c[:3])), float(np.linalg.norm(c[3:]))
+        values["cmd_speed"], values["cmd_rate"] = v, w
+        if v > p.max_linear_speed * (1 + 1e-9) or w > p.max_angular_speed * (1 + 1e-9):
+            faults[FAULT_CMD_OVERSPEED] = (f"commanded {v:.3f} m/s, {w:.3f} rad/s (limits "
+                                           f"{p.max_linear_speed:g}, {p.max_angular_speed:g})")
 
     def check(self, now: float) -> WatchdogStatus:
         """The status at time now [s]; active faults are latched."""
