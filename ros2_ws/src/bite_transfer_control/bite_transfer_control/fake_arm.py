@@ -1,0 +1,146 @@
+"""The fake hardware's physics (node-free): a velocity-controlled Franka Panda holding the fork
+(the planner's PyBullet model, ``bite_transfer_planner.geometry.robot.PandaFork``) and an ATI
+Mini45-like F/T sensor between the hand and the fork.
+
+* ``FakeArm.step(twist, dt)``: the commanded fork_tip twist (base frame) becomes joint
+  velocities by damped least squares on the fork_tip Jacobian (numerical, from the model's
+  FK), scaled down to ``max_joint_speed`` and stopped at the joint limits; the joints
+  integrate.
+* ``FakeArm.ft_raw(external_force)``: what the sensor reads, in its own frame (axes of
+  fork_tip, origin ``sensor_offset`` m behind the tips along -z): the payload's weight and
+  torque (mass, centre of mass), the bias, Gaussian noise, and an external force [N, base]
+  acting at the fork tips (e.g. the mouth pushing back). This is the model of
+  ``ft_compensation`` (Eqs. 17-18), so calibration can be checked against the truth.
+* ``MouthWall``: a contact model for tests and demos: a plane across the mouth axis at depth
+  ``z_wall`` in the mouth frame that pushes the fork tip back out with ``stiffness`` N/m.
+
+Units: m, rad, s, N, N m, kg.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] base frame
+
+
+@dataclass(frozen=True)
+class FakeArmParams:
+    """The simulated arm and sensor (units in the comments)."""
+
+    payload_mass: float = 0.06  # [kg] fork + mount + food beyond the sensor
+    payload_com: tuple = (0.0, 0.004, 0.09)  # [m] its centre of mass in the sensor frame
+    force_bias: tuple = (0.35, -0.20, 0.55)  # [N] sensor bias
+    torque_bias: tuple = (0.012, -0.008, 0.004)  # [N m]
+    force_noise: float = 0.02  # [N] standard deviation per axis
+    torque_noise: float = 0.0005  # [N m] standard deviation per axis
+    sensor_offset: float = 0.16  # [m] sensor origin behind the fork tips along fork_tip -z
+    damping: float = 0.02  # damped least squares: lambda [m]
+    max_joint_speed: float = 1.5  # [rad/s] largest joint speed
+
+    def __post_init__(self):
+        for name in ("payload_mass", "force_noise", "torque_noise", "sensor_offset", "damping", "max_joint_speed"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
+        for name in ("payload_com", "force_bias", "torque_bias"):
+            if np.shape(getattr(self, name)) != (3,) or not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"{name}: need 3 finite numbers")
+
+
+@dataclass(frozen=True)
+class MouthWall:
+    """A plane across the mouth axis at z = z_wall [m] (mouth frame; into the mouth is -z):
+    a fork tip deeper than it is pushed back along +z_mouth with stiffness [N/m] x depth."""
+
+    T_base_mouth: np.ndarray
+    z_wall: float = -0.01
+    stiffness: float = 300.0
+
+    def force(self, T_base_fork: np.ndarray) -> np.ndarray:
+        """(3,) [N, base] on the fork tips."""
+        tip_in_mouth = np.linalg.inv(self.T_base_mouth) @ np.append(T_base_fork[:3, 3], 1.0)
+        depth = self.z_wall - tip_in_mouth[2]
+        return self.T_base_mouth[:3, 2] * self.stiffness * max(0.0, depth)
+
+
+class FakeArm:
+    """Joint state, twist integration and F/T readings of the simulated Panda + fork + sensor."""
+
+    def __init__(self, robot, q0=None, params: FakeArmParams | None = None, seed: int = 0):
+        self.robot = robot  # a bite_transfer_planner PandaFork (not thread-safe: one owner)
+        self.params = params or FakeArmParams()
+        self.q = np.array(robot.home if q0 is None else q0, dtype=float)
+        if self.q.shape != (7,) or not np.all(np.isfinite(self.q)):
+            raise ValueError("q0: need 7 finite joint angles [rad]")
+        self.q = np.clip(self.q, robot.lower, robot.upper)
+        self.qd = np.zeros(7)
+        self._rng = np.random.default_rng(seed)
+        self.t_sensor_forktip = np.eye(4)
+        self.t_sensor_forktip[2, 3] = self.params.sensor_offset
+
+    # --- kinematics ---------------------------------------------------------------------
+    def fork_pose(self, q=None) -> np.ndarray:
+        """T_base_forktip (4, 4) at q (default: the current joints)."""
+        return self.robot.fk(self.q if q is None else q)
+
+    def sensor_pose(self, q=None) -> np.ndarray:
+        """T_base_sensor (4, 4)."""
+        return self.fork_pose(q) @ np.linalg.inv(self.t_sensor_forktip)
+
+    def jacobian(self, q=None, eps: float = 1e-6) -> np.ndarray:
+        """(6, 7) fork_tip Jacobian: linear [m/rad] over angular [rad/rad], base frame
+        (central differences of the FK)."""
+        q = self.q if q is None else np.asarray(q, dtype=float)
+        jac = np.empty((6, 7))
+        for j in range(7):
+            dq = np.zeros(7)
+            dq[j] = eps
+            t_plus, t_minus = self.robot.fk(q + dq), self.robot.fk(q - dq)
+            jac[:3, j] = (t_plus[:3, 3] - t_minus[:3, 3]) / (2 * eps)
+            jac[3:, j] = Rotation.from_matrix(t_plus[:3, :3] @ t_minus[:3, :3].T).as_rotvec() / (2 * eps)
+        return jac
+
+    def step(self, twist, dt: float) -> np.ndarray:
+        """Apply the fork_tip twist (6,) [m/s, rad/s, base] for dt [s]; returns the joint
+        velocities used (7,) [rad/s]. A non-finite twist is refused (ValueError), the arm holds."""
+        tw = np.asarray(twist, dtype=float).reshape(-1)
+        if tw.shape != (6,) or not np.all(np.isfinite(tw)):
+            self.qd = np.zeros(7)
+            raise ValueError(f"twist: need 6 finite numbers, got {np.asarray(twist).tolist()!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: must be a finite time step > 0 [s], got {dt!r}")
+        p = self.params
+        jac = self.jacobian()
+        lam2 = p.damping ** 2
+        qd = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), tw)
+        fastest = float(np.max(np.abs(qd))) if qd.size else 0.0
+        if fastest > p.max_joint_speed:
+            qd *= p.max_joint_speed / fastest
+        q_next = np.clip(self.q + qd * dt, self.robot.lower, self.robot.upper)
+        self.qd = (q_next - self.q) / dt
+        self.q = q_next
+        return self.qd.copy()
+
+    # --- F/T ----------------------------------------------------------------------------
+    def ft_true(self, external_force=None, q=None) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free reading (force (3,) [N], torque (3,) [N m], sensor frame)."""
+        p = self.params
+        r = self.sensor_pose(q)[:3, :3]
+        f_ext = np.zeros(3) if external_force is None else np.asarray(external_force, dtype=float)
+        weight = p.payload_mass * (r.T @ GRAVITY)
+        com = np.asarray(p.payload_com, dtype=float)
+        f_tip = r.T @ f_ext  # the external force in the sensor frame, acting at the tips
+        tip = self.t_sensor_forktip[:3, 3]
+        force = weight + f_tip + np.asarray(p.force_bias)
+        torque = np.cross(com, weight) + np.cross(tip, f_tip) + np.asarray(p.torque_bias)
+        return force, torque
+
+    def ft_raw(self, external_force=None, q=None) -> tuple[np.ndarray, np.ndarray]:
+        """A reading as the sensor gives it: ``ft_true`` plus Gaussian noise."""
+        f, t = self.ft_true(external_force, q)
+        p = self.params
+        return f + self._rng.normal(0.0, p.force_noise, 3), t + self._rng.normal(0.0, p.torque_noise, 3)
