@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The demo (`make demo`): plan a bite for the vertical carrot with comfort+efficiency and with
-# the fixed-pose baseline, print both plans' costs, and write their JSON and PNG files.
+# the fixed-pose baseline, print both plans' costs, and write their JSON and PNG files; then
+# show the control loops (admittance filter, trajectory follower) as a picture.
 set -euo pipefail
 out="${1:-demo_out}"
 mkdir -p "$out"
@@ -15,6 +16,8 @@ done
 echo "== multi-bite, method ce: $out/bites_vertical_ce.{json,png}"
 bite-transfer plan --food carrot --preset vertical --method ce --seed 0 --bites \
   --json "$out/bites_vertical_ce.json" --png "$out/bites_vertical_ce.png"
+echo "== control loops (admittance filter, trajectory follower on the ce plan): $out/control_loops.png"
+python -m bite_transfer_control.render --out "$out/control_loops.png"
 python - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
