@@ -69,7 +69,8 @@ demo: setup
 
 bench: setup
 	$(ENV) && python -m bite_transfer_planner.bench_sampling && python -m bite_transfer_planner.bench_comfort \
-	  && python -m bite_transfer_planner.bench_plan && python -m bite_transfer_planner.bench_service --reference
+	  && python -m bite_transfer_planner.bench_plan && python -m bite_transfer_planner.bench_service --reference \
+	  && python -m bite_transfer_control.bench_control
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log
