@@ -17,9 +17,9 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>bite_transfer_planner</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>bite_transfer_planner</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -81,6 +81,7 @@ class FakeArm:
         self._rng = np.random.default_rng(seed)
         self.t_sensor_forktip = np.eye(4)
         self.t_sensor_forktip[2, 3] = self.params.sensor_offset
+        self._t_forktip_sensor = np.linalg.inv(self.t_sensor_forktip)
 
     # --- kinematics ---------------------------------------------------------------------
     def fork_pose(self, q=None) -> np.ndarray:
@@ -89,7 +90,7 @@ class FakeArm:
 
     def sensor_pose(self, q=None) -> np.ndarray:
         """T_base_sensor (4, 4)."""
-        return self.fork_pose(q) @ np.linalg.inv(self.t_sensor_forktip)
+        return self.fork_pose(q) @ self._t_forktip_sensor
 
     def jacobian(self, q=None, eps: float = 1e-6) -> np.ndarray:
         """(6, 7) fork_tip Jacobian: linear [m/rad] over angular [rad/rad], base frame

@@ -31,7 +31,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from bite_transfer_planner.costs.distance import pose_distance  # the planner's pose metric
+from bite_transfer_planner.transforms import interpolate_poses, rotation_angle
+from scipy.spatial.transform import Rotation
+
+__all__ = ["FollowerCommand", "FollowerParams", "TrajectoryFollower", "densify", "pose_distance"]
 
 
 @dataclass(frozen=True)
@@ -86,27 +90,15 @@ def _check_transforms(t, name: str) -> np.ndarray:
     return a[0] if single else a
 
 
-def pose_distance(t_a: np.ndarray, t_b: np.ndarray, rotation_weight: float) -> float:
-    """Position distance [m] + rotation_weight [m/rad] x rotation angle [rad] between two poses."""
-    dp = float(np.linalg.norm(t_b[:3, 3] - t_a[:3, 3]))
-    cos = np.clip((np.trace(t_a[:3, :3].T @ t_b[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-    return dp + rotation_weight * float(np.arccos(cos))
-
-
 def densify(waypoints, spacing: float, rotation_weight: float = 0.05) -> np.ndarray:
     """(M, 4, 4) poses through every waypoint of (L, 4, 4), consecutive ones at most ``spacing``
     [m, pose metric] apart (positions linear, rotations slerped)."""
     w = _check_transforms(waypoints, "waypoints").reshape(-1, 4, 4)
-    out = [w[0]]
+    out = [w[:1]]
     for a, b in zip(w[:-1], w[1:]):
-        n = max(1, int(np.ceil(pose_distance(a, b, rotation_weight) / spacing)))
-        s = np.arange(1, n + 1) / n
-        rots = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([a[:3, :3], b[:3, :3]])))(s).as_matrix()
-        seg = np.tile(np.eye(4), (n, 1, 1))
-        seg[:, :3, :3] = rots
-        seg[:, :3, 3] = a[:3, 3] + s[:, None] * (b[:3, 3] - a[:3, 3])
-        out.extend(seg)
-    return np.stack(out)
+        n = max(1, int(np.ceil(float(pose_distance(a, b, rotation_weight)) / spacing)))
+        out.append(interpolate_poses(a, b, np.arange(1, n + 1) / n))
+    return np.concatenate(out)
 
 
 class TrajectoryFollower:
@@ -204,5 +196,4 @@ class TrajectoryFollower:
         r = t_target[:3, :3] @ t_fork[:3, :3].T  # rotation still to go, in base
         if vector:
             return dp, Rotation.from_matrix(r).as_rotvec()
-        cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
-        return dp, float(np.arccos(cos))
+        return dp, float(rotation_angle(t_fork[:3, :3], t_target[:3, :3]))

@@ -43,7 +43,13 @@ from bite_transfer_planner.planner import (
     Weights,
 )
 from bite_transfer_planner.scene import Scene
-from bite_transfer_planner.transforms import make_transform, matrix_to_quat, quat_slerp, quat_to_matrix
+from bite_transfer_planner.transforms import (
+    interpolate_poses,
+    make_transform,
+    matrix_to_quat,
+    quat_slerp,
+    quat_to_matrix,
+)
 
 COMFORT_METHODS = ("comfort", "ce")
 EFFICIENCY_METHODS = ("efficiency", "ce")
@@ -97,15 +103,6 @@ class CostModel:
 
 
 # ----------------------------------------------------------------------------- geometry
-def interpolate_poses(t_a: np.ndarray, t_b: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Poses (len(s), 4, 4) between t_a and t_b: positions linear, rotations slerp."""
-    s = np.atleast_1d(np.asarray(s, float))
-    qa, qb = matrix_to_quat(t_a[:3, :3]), matrix_to_quat(t_b[:3, :3])
-    quats = quat_slerp(np.broadcast_to(qa, (len(s), 4)), np.broadcast_to(qb, (len(s), 4)), s)
-    pos = t_a[:3, 3] + s[:, None] * (t_b[:3, 3] - t_a[:3, 3])
-    return make_transform(quat_to_matrix(quats), pos)
-
-
 class Tree:
     """Nodes: T (N, 4, 4) food poses, q (N, 7), parent (N,), g (N,) cost so far."""
 

@@ -216,6 +216,15 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def interpolate_poses(t_a: np.ndarray, t_b: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Poses (len(s), 4, 4) between t_a and t_b: positions linear, rotations slerp."""
+    s = np.atleast_1d(np.asarray(s, float))
+    qa, qb = matrix_to_quat(t_a[:3, :3]), matrix_to_quat(t_b[:3, :3])
+    quats = quat_slerp(np.broadcast_to(qa, (len(s), 4)), np.broadcast_to(qb, (len(s), 4)), s)
+    pos = t_a[:3, 3] + s[:, None] * (t_b[:3, 3] - t_a[:3, 3])
+    return make_transform(quat_to_matrix(quats), pos)
+
+
 @dataclass
 class Pose:
     """A rigid pose: ``position`` (3,) [m] and ``quaternion`` (4,) (x, y, z, w)."""
