@@ -19,13 +19,13 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from bite_transfer_core.geometry.mouth import MouthModel
+from bite_transfer_core.transforms import Pose, axis_angle_to_matrix, make_transform
 from bite_transfer_msgs.msg import BitePlan, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
-from bite_transfer_planner import ros_conversions as conv
-from bite_transfer_planner.geometry.mouth import MouthModel
-from bite_transfer_planner.sampling import exact_check
+from bite_transfer_planner.constraints import exact_check
+from bite_transfer_planner.ros import conversions as conv
 from bite_transfer_planner.scene import PRESETS, Scene
-from bite_transfer_planner.transforms import Pose, axis_angle_to_matrix, make_transform
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -363,7 +363,7 @@ def test_latest_food_and_mouth_are_used(node):
 
 # ----------------------------------------------------------------------------- CLI client
 def run_service_cli(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "bite_transfer_planner.service_cli", *args],
+    return subprocess.run([sys.executable, "-m", "bite_transfer_planner.ros.service_client", *args],
                           capture_output=True, text=True, timeout=timeout)
 
 

@@ -24,8 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dt", type=float, default=0.01, help="control tick [s]")
     args = ap.parse_args(argv)
 
-    from bite_transfer_planner.geometry.robot import PandaFork
-    from bite_transfer_planner.planner import BitePlanner
+    from bite_transfer_core.geometry.robot import PandaFork
+    from bite_transfer_planner.pipeline import BitePlanner
     from bite_transfer_planner.scene import Scene
 
     from bite_transfer_control.admittance import AdmittanceFilter

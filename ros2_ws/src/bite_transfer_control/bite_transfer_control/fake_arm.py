@@ -1,5 +1,5 @@
 """The fake hardware's physics (node-free): a velocity-controlled Franka Panda holding the fork
-(the planner's PyBullet model, ``bite_transfer_planner.geometry.robot.PandaFork``) and an ATI
+(the planner's PyBullet model, ``bite_transfer_core.geometry.robot.PandaFork``) and an ATI
 Mini45-like F/T sensor between the hand and the fork.
 
 * ``FakeArm.step(twist, dt)``: the commanded fork_tip twist (base frame) becomes joint
@@ -22,9 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from bite_transfer_core.frames import GRAVITY
 from scipy.spatial.transform import Rotation
-
-GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] base frame
 
 
 @dataclass(frozen=True)

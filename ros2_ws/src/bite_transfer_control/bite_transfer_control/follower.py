@@ -31,8 +31,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from bite_transfer_planner.costs.distance import pose_distance  # the planner's pose metric
-from bite_transfer_planner.transforms import interpolate_poses, rotation_angle
+from bite_transfer_core.metric import pose_distance
+from bite_transfer_core.transforms import interpolate_poses, rotation_angle, validate_transforms
 from scipy.spatial.transform import Rotation
 
 __all__ = ["FollowerCommand", "FollowerParams", "TrajectoryFollower", "densify", "pose_distance"]
@@ -75,25 +75,10 @@ class FollowerCommand:
     target: int
 
 
-def _check_transforms(t, name: str) -> np.ndarray:
-    a = np.asarray(t, dtype=float)
-    single = a.ndim == 2
-    a = a.reshape(-1, 4, 4) if a.size and a.shape[-2:] == (4, 4) else None
-    if a is None or len(a) == 0:
-        raise ValueError(f"{name}: need (4, 4) transforms, got shape {np.shape(t)}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: not finite")
-    r = a[:, :3, :3]
-    if (np.abs(np.einsum("nij,nkj->nik", r, r) - np.eye(3)).max() > 1e-6 or np.any(np.linalg.det(r) < 0)
-            or np.abs(a[:, 3] - [0, 0, 0, 1]).max() > 1e-9):
-        raise ValueError(f"{name}: not a rigid transform (rotation part not orthonormal or last row not 0 0 0 1)")
-    return a[0] if single else a
-
-
 def densify(waypoints, spacing: float, rotation_weight: float = 0.05) -> np.ndarray:
     """(M, 4, 4) poses through every waypoint of (L, 4, 4), consecutive ones at most ``spacing``
     [m, pose metric] apart (positions linear, rotations slerped)."""
-    w = _check_transforms(waypoints, "waypoints").reshape(-1, 4, 4)
+    w = validate_transforms(waypoints, "waypoints", allow_empty=False).reshape(-1, 4, 4)
     out = [w[:1]]
     for a, b in zip(w[:-1], w[1:]):
         n = max(1, int(np.ceil(float(pose_distance(a, b, rotation_weight)) / spacing)))
@@ -155,8 +140,8 @@ class TrajectoryFollower:
         """The command for the fork_tip pose ``T_base_fork`` with the mouth at ``T_base_mouth``
         (both (4, 4), base), for a control tick of dt [s]."""
         p = self.params
-        t_fork = _check_transforms(T_base_fork, "T_base_fork")
-        t_mouth = _check_transforms(T_base_mouth, "T_base_mouth")
+        t_fork = validate_transforms(T_base_fork, "T_base_fork")
+        t_mouth = validate_transforms(T_base_mouth, "T_base_mouth")
         if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt: must be a finite time step > 0 [s], got {dt!r}")
         end = self.duration

@@ -24,8 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2] in the base frame
+from bite_transfer_core.frames import GRAVITY
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from bite_transfer_planner.planner import BitePlanner
+    from bite_transfer_planner.pipeline import BitePlanner
     from bite_transfer_planner.scene import Scene
 
     admittance = AdmittanceParams()

@@ -11,8 +11,8 @@ from bite_transfer_control.fake_arm import FakeArm, MouthWall
 from bite_transfer_control.follower import TrajectoryFollower
 from bite_transfer_control.ft_compensation import calibrate
 from bite_transfer_control.watchdog import Watchdog
-from bite_transfer_planner.geometry.robot import PandaFork
-from bite_transfer_planner.planner import BitePlanner
+from bite_transfer_core.geometry.robot import PandaFork
+from bite_transfer_planner.pipeline import BitePlanner
 from bite_transfer_planner.scene import Scene
 
 DT = 0.01  # [s] control tick

@@ -82,7 +82,7 @@ def test_waypoints_move_with_the_mouth():
 
 
 def test_follows_a_real_planner_path():
-    from bite_transfer_planner.planner import BitePlanner
+    from bite_transfer_planner.pipeline import BitePlanner
     from bite_transfer_planner.scene import Scene
 
     scene = Scene.build("carrot", "vertical")

@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from bite_transfer_core.geometry.foods import FoodModel
 
 from bite_transfer_planner.costs.efficiency import bite
-from bite_transfer_planner.geometry.foods import FoodModel
-from bite_transfer_planner.planner import SUCCESS, BitePlanner, PlanResult, Weights
+from bite_transfer_planner.pipeline import BitePlanner, PlanResult, Status, Weights
 from bite_transfer_planner.scene import Scene
 
 
@@ -48,7 +48,7 @@ class MultiBiteResult:
     @property
     def ok(self) -> bool:
         """At least one bite was planned."""
-        return any(b.result.status == SUCCESS for b in self.bites)
+        return any(b.result.status == Status.SUCCESS for b in self.bites)
 
 
 def plan_bites(planner: BitePlanner, scene: Scene, method: str = "ce", weights: Weights | None = None,
@@ -71,7 +71,7 @@ def plan_bites(planner: BitePlanner, scene: Scene, method: str = "ce", weights: 
         finally:
             current.close()
         vol = float(food.volume)
-        if result.status != SUCCESS:
+        if result.status != Status.SUCCESS:
             out.bites.append(BiteRecord(k, result, food, t_ff, None, None, vol, vol))
             out.reason = f"bite {k + 1}: {result.status}: {result.message}"
             return out

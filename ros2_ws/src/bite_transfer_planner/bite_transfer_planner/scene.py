@@ -24,15 +24,16 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
+from bite_transfer_core.geometry.foods import FOOD_TYPES, FoodModel, make_food
+from bite_transfer_core.geometry.fork import fork_mesh, hand_mesh_in_forktip
+from bite_transfer_core.geometry.mouth import MouthModel
+from bite_transfer_core.geometry.robot import HAND_LINK_NAMES, IKResult, PandaFork
+from bite_transfer_core.transforms import axis_angle_to_matrix, invert_transform, make_transform, validate_transforms
 
+from bite_transfer_planner.constraints import exact_check, projection_check
 from bite_transfer_planner.costs.efficiency import volume_outside
-from bite_transfer_planner.geometry.foods import FOOD_TYPES, FoodModel, make_food
-from bite_transfer_planner.geometry.fork import fork_mesh, hand_mesh_in_forktip
-from bite_transfer_planner.geometry.mouth import MouthModel
-from bite_transfer_planner.geometry.robot import DEFAULT_T_BASE_MOUTH, HAND_LINK_NAMES, IKResult, PandaFork
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.sampling import exact_check, projection_check, validate_transforms
-from bite_transfer_planner.transforms import axis_angle_to_matrix, invert_transform, make_transform
 
 PRESETS = ("vertical", "horizontal", "roll-pitch", "yaw")
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from bite_transfer_planner.clustering import cluster_goals
-from bite_transfer_planner.costs.distance import pairwise_pose_distance, pose_distance
-from bite_transfer_planner.transforms import axis_angle_to_matrix, make_transform
+from bite_transfer_core.metric import pairwise_pose_distance, pose_distance
+from bite_transfer_core.transforms import axis_angle_to_matrix, make_transform
+from bite_transfer_planner.goals.clustering import cluster_goals
 
 
 def random_poses(n, seed=0, spread=0.02):

@@ -6,10 +6,12 @@ import numpy as np
 import pybullet as p
 import pytest
 import trimesh
-from bite_transfer_planner.costs.comfort import ComfortEvaluator, heatmap_png, ray_grid, spatial_cost
-from bite_transfer_planner.geometry.robot import DEFAULT_T_BASE_MOUTH, PandaFork
+from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
+from bite_transfer_core.geometry.robot import PandaFork
+from bite_transfer_core.transforms import axis_angle_to_matrix
+from bite_transfer_planner.costs.comfort import ComfortEvaluator, ray_grid, spatial_cost
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.transforms import axis_angle_to_matrix
+from bite_transfer_planner.viz.comfort_png import heatmap_png
 
 PARAMS = PlannerParams()
 

@@ -5,15 +5,15 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food
+from bite_transfer_core.transforms import axis_angle_to_matrix
 from bite_transfer_planner.costs.efficiency import (
     bite,
     efficiency_cost,
     volume_outside,
     volume_outside_manifold,
 )
-from bite_transfer_planner.geometry.foods import FOOD_TYPES, make_food
-from bite_transfer_planner.sampling import GoalDistribution
-from bite_transfer_planner.transforms import axis_angle_to_matrix
+from bite_transfer_planner.goals.sampling import GoalDistribution
 
 
 def _pose(r=None, p=(0.0, 0.0, 0.0)):

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from bite_transfer_planner import evaluate
-from bite_transfer_planner.geometry.foods import FOOD_TYPES
+from bite_transfer_core.geometry.foods import FOOD_TYPES
+from bite_transfer_planner.evaluation import table as evaluate
 from bite_transfer_planner.scene import PRESETS
 
 

@@ -3,12 +3,13 @@ baselines, multi-bite, bad input."""
 
 import numpy as np
 import pytest
-from bite_transfer_planner.goals import ComfortCache
-from bite_transfer_planner.hbirrt import CostModel, evaluate_plan, verify_plan
+from bite_transfer_planner.costs.comfort import ComfortCache
+from bite_transfer_planner.costs.model import CostModel
 from bite_transfer_planner.multibite import plan_bites
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.planner import METHODS, BitePlanner, Weights
+from bite_transfer_planner.pipeline import METHODS, BitePlanner, Status, Weights, evaluate_plan
 from bite_transfer_planner.scene import PRESETS, Scene
+from bite_transfer_planner.search.verify import verify_plan
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def planner():
 def test_ce_plans_pass_the_exact_check(planner, preset):
     scene = Scene.build("carrot", preset)
     r = planner.plan(scene, "ce", seed=1)
-    assert r.status == "SUCCESS", r.message
+    assert r.status is Status.SUCCESS, r.message
     plans = [r.plan] + r.alternatives
     assert len(plans) >= 5
     assert [p.total_cost for p in plans] == sorted(p.total_cost for p in plans)
@@ -46,12 +47,12 @@ def test_deterministic_for_a_seed(planner):
 def test_every_method_and_food_plans(planner):
     for method in METHODS:
         r = planner.plan(Scene.build("carrot", "vertical"), method, seed=0)
-        assert r.status == "SUCCESS", (method, r.message)
+        assert r.status is Status.SUCCESS, (method, r.message)
         assert r.plan.method == method
     for food in ("cantaloupe", "celery", "strawberry"):
         scene = Scene.build(food, "horizontal")
         r = planner.plan(scene, "ce", seed=0)
-        assert r.status == "SUCCESS", (food, r.message)
+        assert r.status is Status.SUCCESS, (food, r.message)
         assert verify_plan(scene, r.plan)[0]
 
 
@@ -81,7 +82,7 @@ def test_fixed_pose_costs_more_than_ce_under_the_ce_cost(planner):
             comfort = ComfortCache(scene)
             for method in totals:
                 r = planner.plan(scene, method, seed=seed)
-                assert r.status == "SUCCESS", (preset, method, r.message)
+                assert r.status is Status.SUCCESS, (preset, method, r.message)
                 totals[method].append(evaluate_plan(r.plan, ce_model, comfort))
             comfort.close()
             scene.close()
@@ -102,16 +103,16 @@ def test_multibite_eats_the_carrot(planner):
 
 def test_bad_requests_get_named_statuses(planner):
     scene = Scene.build("carrot", "vertical")
-    assert planner.plan(scene, "teleport").status == "INVALID_REQUEST"
+    assert planner.plan(scene, "teleport").status is Status.INVALID_REQUEST
     r = planner.plan(scene, "ce", timeout=-1.0)
-    assert r.status == "INVALID_REQUEST" and "timeout" in r.message
+    assert r.status is Status.INVALID_REQUEST and "timeout" in r.message
     r = planner.plan(scene, "ce", start_q=np.full(7, np.nan))
-    assert r.status == "INVALID_REQUEST" and "start" in r.message
+    assert r.status is Status.INVALID_REQUEST and "start" in r.message
     r = planner.plan(scene, "ce", start_q=np.array([0, 0, 0, 0.5, 0, 0, 0.0]))  # joint 4 must be < -0.07
-    assert r.status == "INVALID_REQUEST" and "panda_joint4" in r.message
+    assert r.status is Status.INVALID_REQUEST and "panda_joint4" in r.message
     big = Scene.build("carrot", "horizontal", scale=(5, 5, 5))
     r = planner.plan(big, "ce")
-    assert r.status == "NO_FEASIBLE_GOALS" and "no feasible goal among" in r.message
+    assert r.status is Status.NO_FEASIBLE_GOALS and "no feasible goal among" in r.message
     # a start with the food pushed into the face, 4 cm above the mouth
     scene.use_robot(planner.robot)
     into_face = scene.food_pose_at(planner.robot.home)
@@ -119,13 +120,13 @@ def test_bad_requests_get_named_statuses(planner):
     res = scene.ik(into_face)
     assert res.success
     r = planner.plan(scene, "ce", start_q=res.q)
-    assert r.status == "PLANNING_FAILED" and "start pose in collision" in r.message
+    assert r.status is Status.PLANNING_FAILED and "start pose in collision" in r.message
     tiny_budget = Scene.build("carrot", "vertical", params=PlannerParams(rrt_max_iterations=1))
     r = planner.plan(tiny_budget, "ce")
-    assert r.status in ("PLANNING_FAILED", "SUCCESS")
-    if r.status == "PLANNING_FAILED":
+    assert r.status in (Status.PLANNING_FAILED, Status.SUCCESS)
+    if r.status is Status.PLANNING_FAILED:
         assert "iteration budget" in r.message
     r = planner.plan(Scene.build("carrot", "vertical"), "ce", timeout=1e-4)
-    assert r.status in ("TIMEOUT", "SUCCESS")
+    assert r.status in (Status.TIMEOUT, Status.SUCCESS)
     # after all of these, a valid request still succeeds
-    assert planner.plan(Scene.build("carrot", "vertical"), "ce").status == "SUCCESS"
+    assert planner.plan(Scene.build("carrot", "vertical"), "ce").status is Status.SUCCESS

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 import torch
-from bite_transfer_planner import learned
+from bite_transfer_planner.goals import learned
+from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.sampling import GoalDistribution, sample_feasible_goals
 from bite_transfer_planner.scene import Scene
 
 # Measured for the shipped model on 100k holdout samples from 196 unseen scenes (seed 12345):

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import rclpy
 from bite_transfer_msgs.srv import PlanBite
-from bite_transfer_planner import ros_conversions as conv
 from bite_transfer_planner.nodes import planner_node as pn
+from bite_transfer_planner.ros import conversions as conv
 from bite_transfer_planner.scene import Scene
 from rclpy.parameter import Parameter
 

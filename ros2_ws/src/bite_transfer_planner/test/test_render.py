@@ -6,10 +6,10 @@ import time
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from bite_transfer_planner import render
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.planner import SUCCESS, BitePlanner, PlanResult
+from bite_transfer_planner.pipeline import BitePlanner, PlanResult, Status
 from bite_transfer_planner.scene import Scene
+from bite_transfer_planner.viz import plan_png as render
 
 PARAMS = PlannerParams(n_samples=60, n_clusters=8)
 
@@ -24,7 +24,7 @@ def planner():
 def planned(planner):
     scene = Scene.build("carrot", "vertical", params=PARAMS)
     result = planner.plan(scene, "ce", seed=0)
-    assert result.status == SUCCESS, result.message
+    assert result.status is Status.SUCCESS, result.message
     return scene, result
 
 
@@ -80,7 +80,7 @@ def test_render_single_waypoint_plan(planned, tmp_path):
 
 def test_render_without_plan(planned, tmp_path):
     scene, _ = planned
-    failed = PlanResult("NO_FEASIBLE_GOALS", "no goal passed the checks")
+    failed = PlanResult(Status.NO_FEASIBLE_GOALS, "no goal passed the checks")
     for k, what in enumerate((failed, None)):
         path = tmp_path / f"none{k}.png"
         render.render_plan(str(path), scene, what, dpi=50)

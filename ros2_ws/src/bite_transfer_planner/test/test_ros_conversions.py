@@ -6,14 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from bite_transfer_core.geometry.mouth import MouthModel
+from bite_transfer_core.transforms import axis_angle_to_matrix, invert_transform, make_transform
 from bite_transfer_msgs.msg import BitePlan, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
-from bite_transfer_planner import ros_conversions as conv
-from bite_transfer_planner.geometry.mouth import MouthModel
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.planner import Plan, PlanResult, Weights
+from bite_transfer_planner.pipeline import Plan, PlanResult, Status, Weights
+from bite_transfer_planner.ros import conversions as conv
 from bite_transfer_planner.scene import PRESETS, Scene
-from bite_transfer_planner.transforms import axis_angle_to_matrix, invert_transform, make_transform
 from geometry_msgs.msg import Point
 from visualization_msgs.msg import Marker
 
@@ -113,19 +113,25 @@ def test_plan_round_trip_and_trajectory():
 
 def test_result_to_response_statuses():
     plan = Plan("ce", np.eye(4)[None], np.eye(4)[None], np.zeros((1, 7)), np.zeros(1), 0.1, 0.9, 0.2, 0.3, 1.0)
-    ok = conv.result_to_response(PlanResult("SUCCESS", "reached 2 of 3 goals", plan, [plan],
+    ok = conv.result_to_response(PlanResult(Status.SUCCESS, "reached 2 of 3 goals", plan, [plan],
                                             {"sampling": 0.1, "clustering": 0.0, "total": 0.5}))
     assert ok.status == PlanBite.Response.SUCCESS and len(ok.alternatives) == 1
     assert ok.plan.total_cost == 1.0
     back = conv.response_to_result(ok)
-    assert back.status == "SUCCESS" and back.timings["total"] == pytest.approx(0.5)
+    assert back.status is Status.SUCCESS and back.timings["total"] == pytest.approx(0.5)
     for name in ("INVALID_REQUEST", "NO_FEASIBLE_GOALS", "PLANNING_FAILED", "TIMEOUT"):
-        r = conv.result_to_response(PlanResult(name, "why"))
+        r = conv.result_to_response(PlanResult(Status[name], "why"))
         assert r.status == getattr(PlanBite.Response, name) and r.message == "why"
         assert conv.status_name(r.status) == name and r.plan.food_poses == []
-    odd = conv.result_to_response(PlanResult("WEIRD", "x"))
-    assert odd.status == PlanBite.Response.PLANNING_FAILED and "WEIRD" in odd.message
     assert conv.status_name(PlanBite.Response.BUSY) == "BUSY"
+    assert conv.status_name(200) == "UNKNOWN(200)"
+
+
+def test_status_enum_equals_the_planbite_constants():
+    names = [n for n in dir(PlanBite.Response) if n.isupper() and isinstance(getattr(PlanBite.Response, n), int)]
+    assert sorted(names) == sorted(s.name for s in Status)
+    for status in Status:
+        assert int(status) == getattr(PlanBite.Response, status.name)
 
 
 def test_defaults_of_empty_fields(scene):
@@ -266,7 +272,7 @@ class _GoalSet:
 def test_markers_show_path_goals_and_mouth(scene):
     poses = np.stack([transform([0, 1, 0], 0.0, [0.0, 0.0, z]) for z in (0.2, 0.1, -0.02)])
     plan = Plan("ce", poses, scene.base_forktip(poses), np.zeros((3, 7)), np.arange(3.0), 0.1, 0.9, 0.2, 0.3, 1.0)
-    result = PlanResult("SUCCESS", "", plan, [plan], {}, _GoalSet(poses, [True, False, True]))
+    result = PlanResult(Status.SUCCESS, "", plan, [plan], {}, _GoalSet(poses, [True, False, True]))
     markers = conv.plan_markers(scene, result).markers
     assert markers[0].action == Marker.DELETEALL
     by_ns = {m.ns: m for m in markers[1:]}
@@ -289,7 +295,7 @@ def test_markers_show_path_goals_and_mouth(scene):
     tri = by_ns["food_at_goal"]
     assert tri.type == Marker.TRIANGLE_LIST and len(tri.points) == 3 * len(scene.food.faces)
     # A failed result still shows the mouth.
-    failed = conv.plan_markers(scene, PlanResult("NO_FEASIBLE_GOALS", "none")).markers
+    failed = conv.plan_markers(scene, PlanResult(Status.NO_FEASIBLE_GOALS, "none")).markers
     assert {m.ns for m in failed[1:]} == {"mouth", "mouth_opening", "mouth_axis"}
 
 

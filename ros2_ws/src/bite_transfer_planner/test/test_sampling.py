@@ -6,11 +6,10 @@ import time
 import numpy as np
 import pytest
 import trimesh
-from bite_transfer_planner.geometry.foods import make_food
-from bite_transfer_planner.geometry.mouth import MouthModel
-from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.sampling import (
-    GoalDistribution,
+from bite_transfer_core.geometry.foods import make_food
+from bite_transfer_core.geometry.mouth import MouthModel
+from bite_transfer_core.transforms import validate_transforms
+from bite_transfer_planner.constraints import (
     exact_check,
     exact_check_batch,
     fork_poses,
@@ -18,10 +17,9 @@ from bite_transfer_planner.sampling import (
     projection_check,
     projection_counts,
     projection_report,
-    sample_feasible_goals,
-    transform_from_pose,
-    validate_transforms,
 )
+from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
+from bite_transfer_planner.params import PlannerParams
 
 PARAMS = PlannerParams()
 MOUTH = MouthModel.from_params(PARAMS)
@@ -203,11 +201,11 @@ def test_bad_inputs():
     carrot = make_food("carrot")
     bad = _vertical_fork_food()
     bad[0, 3] = np.nan
-    with pytest.raises(ValueError, match="T_fork_food: contains NaN"):
+    with pytest.raises(ValueError, match="T_fork_food: not finite"):
         sample_feasible_goals(MOUTH, carrot, bad, PARAMS, np.random.default_rng(0))
     skew = np.eye(4)
     skew[0, 1] = 0.3
-    with pytest.raises(ValueError, match="T_fork_food: rotation part is not a proper rotation"):
+    with pytest.raises(ValueError, match="T_fork_food: not a rigid transform: rotation part is not a proper rotation"):
         sample_feasible_goals(MOUTH, carrot, skew, PARAMS, np.random.default_rng(0))
     with pytest.raises(ValueError, match="goal: expected shape"):
         validate_transforms(np.eye(3), "goal")

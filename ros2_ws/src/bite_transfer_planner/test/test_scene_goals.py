@@ -4,12 +4,14 @@ import math
 
 import numpy as np
 import pytest
+from bite_transfer_core.transforms import axis_angle_to_matrix, make_transform
+from bite_transfer_planner.constraints import projection_check
+from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.efficiency import volume_outside
-from bite_transfer_planner.goals import ComfortCache, find_goals
+from bite_transfer_planner.goals.representatives import find_goals
+from bite_transfer_planner.goals.sampling import GoalDistribution
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.sampling import GoalDistribution, projection_check
 from bite_transfer_planner.scene import PRESETS, Scene, pose_on_fork_preset
-from bite_transfer_planner.transforms import axis_angle_to_matrix, make_transform
 
 
 @pytest.fixture(scope="module")

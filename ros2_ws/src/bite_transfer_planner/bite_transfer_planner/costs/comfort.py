@@ -36,17 +36,14 @@ with the robot moving, 0.44 ms when only the food moves (the link poses are cach
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+import pybullet as p
+from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
+from bite_transfer_core.geometry.fork import T_HAND_FORKTIP, fork_mesh
+from bite_transfer_core.geometry.robot import LINK_NAMES, PandaFork
+from bite_transfer_core.transforms import matrix_to_quat, quat_slerp, quat_to_matrix
 
-matplotlib.use("Agg")
-
-import numpy as np  # noqa: E402
-import pybullet as p  # noqa: E402
-
-from ..geometry.fork import T_HAND_FORKTIP, fork_mesh  # noqa: E402
-from ..geometry.robot import DEFAULT_T_BASE_MOUTH, LINK_NAMES, PandaFork  # noqa: E402
-from ..params import PlannerParams  # noqa: E402
-from ..transforms import matrix_to_quat, quat_slerp, quat_to_matrix  # noqa: E402
+from bite_transfer_planner.params import PlannerParams
 
 COMFORT_GROUP_BITS = tuple(1 << b for b in range(9, 31))
 """Collision group bits for the ray-cast copies, one per live evaluator in a client (pybullet
@@ -67,10 +64,10 @@ def spatial_cost(points_mouth, params: PlannerParams) -> np.ndarray:
     if pts.shape[-1] != 3:
         raise ValueError(f"points_mouth: need (..., 3), got {pts.shape}")
     x, y, z = pts[..., 0], pts[..., 1], pts[..., 2]
-    return _spatial_cost_xyz(x, y, z, params)
+    return spatial_cost_xyz(x, y, z, params)
 
 
-def _spatial_cost_xyz(x, y, z, params: PlannerParams) -> np.ndarray:
+def spatial_cost_xyz(x, y, z, params: PlannerParams) -> np.ndarray:
     z = np.maximum(z, params.comfort_z_min)
     r_v = np.where(y > 0.0, params.r_up, params.r_down)
     return 1.0 - np.exp(-params.alpha * (params.r_side * x * x + r_v * y * y) / (z * z))
@@ -222,7 +219,7 @@ class ComfortEvaluator:
         hit = ids >= 0
         if not hit.any():
             return 0.0
-        c = _spatial_cost_xyz(self._gx[hit], self._gy[hit], frac[hit] * self.params.ray_z_max, self.params)
+        c = spatial_cost_xyz(self._gx[hit], self._gy[hit], frac[hit] * self.params.ray_z_max, self.params)
         return float(c.sum() * self._cost_norm)
 
     def hits(self, T_mouth_food: np.ndarray, q) -> tuple[np.ndarray, np.ndarray]:
@@ -268,47 +265,17 @@ class ComfortEvaluator:
         self.remove()
 
 
-def heatmap_png(path, params: PlannerParams, hits: np.ndarray | None = None, title: str = "",
-                z_ref: float = 0.10) -> None:
-    """Write a PNG of Eq. 12 in the style of the paper's Fig. 4 (red high, green low).
+class ComfortCache:
+    """One ComfortEvaluator for a planning scene (it owns pybullet bodies in the scene's client)."""
 
-    Left: the face-plane cross section at z = z_ref [m] over the ray grid's square, with the
-    mouth ellipse (mouth_width x mouth_height) and the ray hits projected onto the face plane.
-    Right: the vertical section x = 0 (z along the mouth axis, y up) showing the cone skewed
-    downward, with the hits' (z, y).  ``hits``: (H, 3) points in the mouth frame or None.
-    """
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Ellipse
+    def __init__(self, scene):
+        self.scene = scene
+        self.evaluator = ComfortEvaluator(scene.robot, scene.food.vertices, scene.food.faces,
+                                          scene.T_base_mouth, scene.params)
 
-    e = params.ray_grid_extent
-    u = np.linspace(-e / 2, e / 2, 241)
-    gx, gy = np.meshgrid(u, u)
-    front = _spatial_cost_xyz(gx, gy, np.full_like(gx, z_ref), params)
-    zs = np.linspace(0.0, params.ray_z_max, 241)
-    sz, sy = np.meshgrid(zs, u)
-    side = _spatial_cost_xyz(np.zeros_like(sz), sy, sz, params)
+    def cost(self, T_mouth_food: np.ndarray, q: np.ndarray) -> float:
+        """J_C (Eq. 13) with the food at T_mouth_food and the robot at joints q."""
+        return float(self.evaluator.cost(T_mouth_food, q))
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), gridspec_kw={"width_ratios": [1, 1.9]},
-                             layout="constrained")
-    kw = dict(cmap="RdYlGn_r", vmin=0.0, vmax=1.0, origin="lower", aspect="equal")
-    im = axes[0].imshow(front, extent=(-e / 2, e / 2, -e / 2, e / 2), **kw)
-    axes[0].add_patch(Ellipse((0, 0), params.mouth_width, params.mouth_height, fill=False,
-                              ec="k", lw=1.5, label="mouth"))
-    axes[0].set_xlabel("x_mouth [m]")
-    axes[0].set_ylabel("y_mouth (up) [m]")
-    axes[0].set_title(f"face-plane section at z = {z_ref:.2f} m")
-    axes[1].imshow(side, extent=(0.0, params.ray_z_max, -e / 2, e / 2), **kw)
-    axes[1].plot([0, 0], [-params.mouth_height / 2, params.mouth_height / 2], "k", lw=3)
-    axes[1].set_xlabel("z_mouth (out of the mouth) [m]")
-    axes[1].set_ylabel("y_mouth (up) [m]")
-    axes[1].set_title("vertical section x = 0")
-    if hits is not None and len(hits):
-        h = np.asarray(hits, float).reshape(-1, 3)
-        axes[0].scatter(h[:, 0], h[:, 1], s=10, c="k", marker="x", lw=0.8, label="ray hits")
-        axes[1].scatter(h[:, 2], h[:, 1], s=10, c="k", marker="x", lw=0.8)  # all x projected
-        axes[0].legend(loc="upper right", fontsize=8)
-    fig.colorbar(im, ax=axes, shrink=0.85, label="J_C^s (Eq. 12)")
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    def close(self) -> None:
+        self.evaluator.remove()

@@ -18,8 +18,7 @@ the cap never has to be built.
 from __future__ import annotations
 
 import numpy as np
-
-from ..geometry.foods import FoodModel, food_from_mesh, from_manifold, to_manifold
+from bite_transfer_core.geometry.foods import FoodModel, food_from_mesh, from_manifold, to_manifold
 
 
 def _triangles_in_mouth(triangles: np.ndarray, T_mouth_food: np.ndarray) -> np.ndarray:

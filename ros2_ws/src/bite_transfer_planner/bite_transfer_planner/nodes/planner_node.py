@@ -71,9 +71,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
-from bite_transfer_planner import ros_conversions as conv
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.planner import METHODS, PLANNING_FAILED, SUCCESS, PlanResult
+from bite_transfer_planner.pipeline import METHODS, PlanResult, Status
+from bite_transfer_planner.ros import conversions as conv
 
 NODE_NAME = "planner"
 # [s] the service waits (timeout or rrt_timeout) + sampling_timeout + this for the worker
@@ -491,7 +491,7 @@ class PlannerNode(Node):
                 self.get_logger().error(f"publishing the plan failed: {exc}\n{traceback.format_exc()}")
 
     def _make_planner(self):
-        from bite_transfer_planner.planner import BitePlanner
+        from bite_transfer_planner.pipeline import BitePlanner
 
         try:
             t0 = time.perf_counter()
@@ -527,15 +527,15 @@ class PlannerNode(Node):
         job.marks["planned"] = time.perf_counter()
         if not isinstance(result, PlanResult):
             raise TypeError(f"BitePlanner.plan returned {type(result).__name__}, not a PlanResult")
-        if result.status == SUCCESS and result.plan is None:
-            result = PlanResult(PLANNING_FAILED, "planner reported SUCCESS without a plan", timings=result.timings)
+        if result.status == Status.SUCCESS and result.plan is None:
+            result = PlanResult(Status.PLANNING_FAILED, "planner reported Status.SUCCESS without a plan", timings=result.timings)
         stamp = self.get_clock().now().to_msg()
         answer = _Answer(result, prob.T_source_food, stamp)
 
         def after():
             log = self.get_logger()
             total = result.timings.get("total", float("nan"))
-            if result.status == SUCCESS:
+            if result.status == Status.SUCCESS:
                 log.info(f"{prob.method}: SUCCESS in {total:.2f} s, J_C {result.plan.comfort_cost:.3f} "
                          f"J_E {result.plan.efficiency_cost:.3f} total {result.plan.total_cost:.3f}, "
                          f"{len(result.alternatives)} alternatives ({prob.food_source} food, "
@@ -543,7 +543,7 @@ class PlannerNode(Node):
             else:
                 log.warning(f"{prob.method}: {result.status} after {total:.2f} s: {result.message}")
             with job.lock:
-                publish = not job.abandoned and result.status == SUCCESS
+                publish = not job.abandoned and result.status == Status.SUCCESS
             if publish:
                 self._plan_pub.publish(conv.plan_to_msg(result.plan, result.timings, prob.T_source_food, stamp))
                 self._marker_pub.publish(conv.plan_markers(prob.scene, result, stamp))

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>bite_transfer_core</name>
+  <version>0.1.0</version>
+  <description>Node-free core shared by planner, perception and control: frames and constants, rigid transforms and the pose metric, food/fork/mouth geometry, the Panda+fork PyBullet model (FK, IK, link meshes).</description>
+  <maintainer email="maintainers@bite-transfer.dev">Bite Transfer Maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-trimesh-pip</exec_depend>
+  <exec_depend>python3-pybullet-pip</exec_depend>
+  <exec_depend>python3-manifold3d-pip</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,553 @@
+"""Learned Constraints: a goal-check replacement predicted by a small MLP (paper Section
+III-B "Improved Sampling via Learned Constraints", Appendix A, Table I, Fig. 9).
+
+The sampler of Algorithm 1 draws batches from D_g and filters them with the projection check
+(``Scene.goal_batch_check``: C0 projection + C1 fork/hand + C2 inside fraction).  Here that
+check is replaced by one forward pass of a 3-layer network (Linear-ReLU-Linear-ReLU-Linear)
+that predicts the label from
+
+    d_m   mouth width, height, depth                                       3
+    M     food type one-hot (FOOD_TYPES), extents (3), volume^(1/3)        8
+    p_f   T_fork_food: translation (3), rotation columns 1-2 (6)           9
+    p_G   T_mouth_food: translation (3), rotation columns 1-2 (6)          9
+
+standardised with means/stds stored with the weights.  The labels are imbalanced (~1-5 %
+positives), so the BCE loss weights the positive class by n_neg / n_pos (the paper's
+"label shift" weighting).  The learned sampler may accept infeasible goals; as in the paper,
+an extra exact check of the cluster centres removes them (:func:`find_goals_learned`: the
+ground-truth label, then the existing fcl/IK check of ``goals.find_goals``).
+
+Units: m, rad, s.  CLI::
+
+    python -m bite_transfer_planner.goals.learned train --samples 300000 --out models/constraint_mlp.pt
+    python -m bite_transfer_planner.goals.learned evaluate [--model PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+from bite_transfer_core.geometry.foods import FOOD_TYPES
+from bite_transfer_core.geometry.mouth import MouthModel
+from bite_transfer_core.transforms import axis_angle_to_matrix, validate_transforms
+from torch import nn
+
+from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
+from bite_transfer_planner.params import PlannerParams
+from bite_transfer_planner.scene import PRESETS, Scene
+
+DEFAULT_MODEL_PATH = Path(__file__).resolve().parent / "models" / "constraint_mlp.pt"
+FORMAT_VERSION = 1
+
+FEATURE_NAMES: tuple[str, ...] = (
+    ("mouth_width", "mouth_height", "mouth_depth")
+    + tuple(f"food_is_{t}" for t in FOOD_TYPES)
+    + ("food_extent_x", "food_extent_y", "food_extent_z", "food_volume_cbrt")
+    + tuple(f"pf_t{a}" for a in "xyz") + tuple(f"pf_r{i}{j}" for j in (0, 1) for i in range(3))
+    + tuple(f"goal_t{a}" for a in "xyz") + tuple(f"goal_r{i}{j}" for j in (0, 1) for i in range(3))
+)
+N_SCENE_FEATURES = 20  # d_m, M, p_f: constant for a scene
+N_FEATURES = len(FEATURE_NAMES)  # 29
+
+# Data-generation ranges (the paper: a superset of what the real world shows).
+SCALE_RANGE = (0.7, 1.3)            # per-axis food scale
+MOUTH_WIDTH_RANGE = (0.045, 0.065)  # [m]
+MOUTH_HEIGHT_RANGE = (0.035, 0.055)  # [m]
+EXTRA_ROTATION_DEG = 10.0           # [deg] largest random extra rotation of the preset p_f
+
+
+# ----------------------------------------------------------------------------- features
+def _rot_cols(t: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) -> (..., 6): rotation columns 1 and 2 (x and y axes), column-major."""
+    r = t[..., :3, :2]
+    return np.swapaxes(r, -1, -2).reshape(*t.shape[:-2], 6)
+
+
+def scene_features(mouth: MouthModel, food, T_fork_food) -> np.ndarray:
+    """(20,) float features of d_m, M and p_f (see the module docstring)."""
+    t_ff = np.asarray(T_fork_food, float)
+    if t_ff.shape != (4, 4) or not np.all(np.isfinite(t_ff)):
+        raise ValueError(f"T_fork_food: expected a finite (4, 4) transform, got shape {t_ff.shape}")
+    onehot = np.array([float(food.food_type == t) for t in FOOD_TYPES])
+    ext = np.asarray(food.extents, float).reshape(3)
+    return np.concatenate([[mouth.width, mouth.height, mouth.depth], onehot, ext,
+                           [float(food.volume) ** (1.0 / 3.0)], t_ff[:3, 3], _rot_cols(t_ff)])
+
+
+def goal_features(T_mouth_food) -> np.ndarray:
+    """(B, 9) features of goal food poses T_mouth_food (B, 4, 4); ValueError on bad shapes."""
+    t = _as_goal_batch(T_mouth_food)
+    return np.concatenate([t[:, :3, 3], _rot_cols(t)], axis=1)
+
+
+def _as_goal_batch(T_mouth_food) -> np.ndarray:
+    t = validate_transforms(T_mouth_food, "T_mouth_food")
+    if t.ndim != 3:
+        raise ValueError(f"T_mouth_food: expected shape (B, 4, 4), got {t.shape}")
+    return t
+
+
+def features(scene_feat: np.ndarray, T_mouth_food) -> np.ndarray:
+    """(B, 29) float32: the scene's (20,) features next to each goal's (9,)."""
+    sf = np.asarray(scene_feat, float).reshape(-1)
+    if sf.shape != (N_SCENE_FEATURES,):
+        raise ValueError(f"scene_feat: expected shape ({N_SCENE_FEATURES},), got {sf.shape}")
+    g = goal_features(T_mouth_food)
+    out = np.empty((len(g), N_FEATURES), dtype=np.float32)
+    out[:, :N_SCENE_FEATURES] = sf
+    out[:, N_SCENE_FEATURES:] = g
+    return out
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass
+class Dataset:
+    """X (n, 29) float32 features, y (n,) bool labels (True = constraints satisfied),
+    groups (n,) int scene index (split by scene so that a holdout sees unseen scenes)."""
+
+    X: np.ndarray
+    y: np.ndarray
+    groups: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+    @property
+    def positive_fraction(self) -> float:
+        return float(self.y.mean()) if len(self.y) else 0.0
+
+    def split(self, holdout_fraction: float, seed: int = 0) -> tuple[Dataset, Dataset]:
+        """(train, holdout) by whole scenes."""
+        if not 0.0 < holdout_fraction < 1.0:
+            raise ValueError(f"holdout_fraction: must be in (0, 1), got {holdout_fraction!r}")
+        ids = np.unique(self.groups)
+        rng = np.random.default_rng(seed)
+        n_hold = max(1, int(round(holdout_fraction * len(ids))))
+        hold = np.isin(self.groups, rng.choice(ids, n_hold, replace=False))
+        return (Dataset(self.X[~hold], self.y[~hold], self.groups[~hold], dict(self.meta)),
+                Dataset(self.X[hold], self.y[hold], self.groups[hold], dict(self.meta)))
+
+
+def random_scene(rng: np.random.Generator, params: PlannerParams | None = None,
+                 extra_rotation_deg: float = EXTRA_ROTATION_DEG) -> Scene:
+    """A random training scene: food type, per-axis scale in SCALE_RANGE, a preset p_f turned
+    by a random rotation of up to ``extra_rotation_deg`` about the fork tip, and a mouth of
+    width/height drawn from MOUTH_WIDTH_RANGE/MOUTH_HEIGHT_RANGE (depth from params)."""
+    params = params or PlannerParams()
+    food_type = FOOD_TYPES[rng.integers(len(FOOD_TYPES))]
+    preset = PRESETS[rng.integers(len(PRESETS))]
+    scale = rng.uniform(*SCALE_RANGE, size=3)
+    width = float(rng.uniform(*MOUTH_WIDTH_RANGE))
+    height = float(rng.uniform(*MOUTH_HEIGHT_RANGE))
+    scene = Scene.build(food_type, preset, scale=tuple(scale), mouth_width=width,
+                        mouth_height=height, params=params)
+    if extra_rotation_deg > 0:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = math.radians(extra_rotation_deg) * float(rng.random())
+        turn = np.eye(4)
+        turn[:3, :3] = axis_angle_to_matrix(axis, angle)
+        scene = Scene(scene.food, turn @ scene.T_fork_food, scene.mouth, scene.T_base_mouth, params)
+    return scene
+
+
+def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: PlannerParams | None = None,
+                 extra_rotation_deg: float = EXTRA_ROTATION_DEG, progress: bool = False) -> Dataset:
+    """``n`` labelled (features, label) samples from ceil(n / goals_per_scene) random scenes
+    (:func:`random_scene`); goals from each scene's GoalDistribution, labels from
+    ``scene.goal_batch_check`` (the ground truth: projection C0 + C1 fork/hand + C2)."""
+    if int(n) != n or n <= 0:
+        raise ValueError(f"n: must be a positive integer, got {n!r}")
+    if int(goals_per_scene) != goals_per_scene or goals_per_scene <= 0:
+        raise ValueError(f"goals_per_scene: must be a positive integer, got {goals_per_scene!r}")
+    n, per = int(n), int(goals_per_scene)
+    n_scenes = -(-n // per)
+    seeds = np.random.SeedSequence(seed).spawn(n_scenes)
+    X = np.empty((n, N_FEATURES), dtype=np.float32)
+    y = np.empty(n, dtype=bool)
+    groups = np.empty(n, dtype=np.int64)
+    it = range(n_scenes)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="scenes", unit="scene", file=sys.stderr)
+    pos = 0
+    for k in it:
+        rng = np.random.default_rng(seeds[k])
+        scene = random_scene(rng, params, extra_rotation_deg)
+        m = min(per, n - pos)
+        dist = GoalDistribution.from_params(scene.params, scene.food.extents)
+        goals = dist.sample(m, rng, scene.T_fork_food)
+        X[pos:pos + m] = features(scene_features(scene.mouth, scene.food, scene.T_fork_food), goals)
+        y[pos:pos + m] = scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, goals)
+        groups[pos:pos + m] = k
+        pos += m
+    meta = {"seed": int(seed), "goals_per_scene": per, "n_scenes": n_scenes,
+            "extra_rotation_deg": float(extra_rotation_deg)}
+    return Dataset(X, y, groups, meta)
+
+
+# ----------------------------------------------------------------------------- model
+def build_net(hidden: int = 128, n_in: int = N_FEATURES) -> nn.Sequential:
+    """The 3-layer MLP: n_in -> hidden -> hidden -> 1 (logit), ReLU between."""
+    return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                         nn.Linear(hidden, 1))
+
+
+class ConstraintModel:
+    """The network with its feature normalisation (mean/std (29,)) and metadata."""
+
+    def __init__(self, net: nn.Module, mean: np.ndarray, std: np.ndarray, meta: dict | None = None):
+        self.net = net.eval()
+        self.mean = torch.as_tensor(np.asarray(mean, np.float32).reshape(N_FEATURES))
+        self.std = torch.as_tensor(np.asarray(std, np.float32).reshape(N_FEATURES))
+        self.meta = dict(meta or {})
+
+    def logits(self, X) -> np.ndarray:
+        """(B,) logits for features X (B, 29)."""
+        x = np.asarray(X, dtype=np.float32)
+        if x.ndim != 2 or x.shape[1] != N_FEATURES:
+            raise ValueError(f"X: expected shape (B, {N_FEATURES}), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("X: contains NaN or infinite values")
+        with torch.no_grad():
+            xt = (torch.from_numpy(x) - self.mean) / self.std
+            return self.net(xt)[:, 0].numpy()
+
+    def predict_proba(self, X) -> np.ndarray:
+        """(B,) predicted probability that the constraints hold."""
+        return 1.0 / (1.0 + np.exp(-self.logits(X).astype(np.float64)))
+
+    def predict(self, X, threshold: float = 0.5) -> np.ndarray:
+        """(B,) bool: predicted constraint-satisfying."""
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"threshold: must be in (0, 1), got {threshold!r}")
+        return self.logits(X) > math.log(threshold / (1.0 - threshold))
+
+    @property
+    def n_bytes(self) -> int:
+        return sum(p.numel() * p.element_size() for p in self.net.parameters())
+
+
+def save(model: ConstraintModel, path) -> Path:
+    """torch.save the state dict, normalisation and metadata (loadable with weights_only)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    hidden = int(model.net[0].out_features)
+    blob = {"format_version": FORMAT_VERSION, "feature_names": list(FEATURE_NAMES), "hidden": hidden,
+            "state_dict": {k: v.detach().clone() for k, v in model.net.state_dict().items()},
+            "mean": model.mean.clone(), "std": model.std.clone(), "meta": _plain(model.meta)}
+    torch.save(blob, path)
+    return path
+
+
+def _plain(obj):
+    """Metadata as plain python types (weights_only loading accepts them)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, (bool, int, float, str)) or obj is None:
+        return obj
+    return str(obj)
+
+
+def load(path=None) -> ConstraintModel:
+    """Load a model saved by :func:`save` (default: the shipped models/constraint_mlp.pt)."""
+    path = Path(path) if path is not None else DEFAULT_MODEL_PATH
+    if not path.is_file():
+        raise FileNotFoundError(f"constraint model: {path} does not exist (train one with "
+                                f"`python -m bite_transfer_planner.goals.learned train`)")
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    need = {"format_version", "feature_names", "hidden", "state_dict", "mean", "std"}
+    if not isinstance(blob, dict) or not need <= set(blob):
+        raise ValueError(f"constraint model: {path} is not a constraint model file")
+    if blob["format_version"] != FORMAT_VERSION or tuple(blob["feature_names"]) != FEATURE_NAMES:
+        raise ValueError(f"constraint model: {path} has another format/feature set")
+    net = build_net(int(blob["hidden"]))
+    net.load_state_dict(blob["state_dict"])
+    return ConstraintModel(net, blob["mean"].numpy(), blob["std"].numpy(), blob.get("meta", {}))
+
+
+@lru_cache(maxsize=4)
+def _cached_model(path: str) -> ConstraintModel:
+    return load(path)
+
+
+# ----------------------------------------------------------------------------- training
+def _weighted_bce(logits: torch.Tensor, y: torch.Tensor, pos_weight: float) -> torch.Tensor:
+    return nn.functional.binary_cross_entropy_with_logits(
+        logits, y, pos_weight=torch.tensor(pos_weight, dtype=logits.dtype))
+
+
+def accuracy(pred, y) -> dict:
+    """Accuracy on positives (constraint-satisfying / non-colliding), negatives (colliding),
+    their mean (balanced) and the precision of the positive predictions."""
+    pred, y = np.asarray(pred, bool), np.asarray(y, bool)
+    if pred.shape != y.shape:
+        raise ValueError(f"pred/y: shapes differ, {pred.shape} vs {y.shape}")
+    acc_pos = float(pred[y].mean()) if y.any() else float("nan")
+    acc_neg = float((~pred[~y]).mean()) if (~y).any() else float("nan")
+    prec = float(y[pred].mean()) if pred.any() else float("nan")
+    return {"pos": acc_pos, "neg": acc_neg, "balanced": 0.5 * (acc_pos + acc_neg), "precision": prec,
+            "n_pos": int(y.sum()), "n_neg": int((~y).sum())}
+
+
+def train(data: Dataset, holdout: Dataset | None = None, epochs: int = 30, batch_size: int = 1024,
+          lr: float = 3e-3, hidden: int = 128, weight_decay: float = 1e-5, pos_weight: float | None = None,
+          seed: int = 0, threads: int | None = None, progress: bool = False,
+          log=None) -> tuple[ConstraintModel, list[dict]]:
+    """Train the MLP with positive-weighted BCE (pos_weight default n_neg / n_pos) and Adam
+    with a cosine learning-rate decay.
+
+    Returns the model and a history: one dict per epoch (0 = before training) with the
+    weighted BCE on the training set and, given ``holdout``, its loss and accuracies."""
+    X, y = np.asarray(data.X, np.float32), np.asarray(data.y, bool)
+    if X.ndim != 2 or X.shape[1] != N_FEATURES:
+        raise ValueError(f"data.X: expected shape (n, {N_FEATURES}), got {X.shape}")
+    if y.shape != (len(X),):
+        raise ValueError(f"data.y: expected shape ({len(X)},), got {y.shape}")
+    if not y.any() or y.all():
+        raise ValueError("data.y: need both constraint-satisfying and violating samples")
+    if epochs < 1 or batch_size < 1:
+        raise ValueError("epochs/batch_size: must be positive")
+    if threads:
+        torch.set_num_threads(int(threads))
+    torch.manual_seed(seed)
+    mean = X.mean(axis=0)
+    std = X.std(axis=0)
+    std = np.where(std < 1e-8, 1.0, std).astype(np.float32)  # constant features (e.g. depth)
+    pw = float((~y).sum() / y.sum()) if pos_weight is None else float(pos_weight)
+    net = build_net(hidden)
+    model = ConstraintModel(net, mean, std)
+    xt = (torch.from_numpy(X) - model.mean) / model.std
+    yt = torch.from_numpy(y.astype(np.float32))
+    if holdout is not None:
+        xh = (torch.from_numpy(np.asarray(holdout.X, np.float32)) - model.mean) / model.std
+        yh = torch.from_numpy(np.asarray(holdout.y, np.float32))
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+    steps_per_epoch = -(-len(X) // batch_size)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * steps_per_epoch, eta_min=lr * 0.02)
+    gen = torch.Generator().manual_seed(seed)
+
+    def evaluate(epoch: int, seconds: float) -> dict:
+        net.eval()
+        with torch.no_grad():
+            rec = {"epoch": epoch, "seconds": seconds,
+                   "train_loss": float(_weighted_bce(net(xt)[:, 0], yt, pw))}
+            if holdout is not None:
+                lh = net(xh)[:, 0]
+                rec["holdout_loss"] = float(_weighted_bce(lh, yh, pw))
+                acc = accuracy(lh.numpy() > 0, holdout.y)
+                rec.update({f"holdout_acc_{k}": acc[k] for k in ("pos", "neg", "balanced", "precision")})
+        net.train()
+        return rec
+
+    t0 = time.perf_counter()
+    history = [evaluate(0, 0.0)]
+    epochs_it = range(1, epochs + 1)
+    if progress:
+        from tqdm import tqdm
+
+        epochs_it = tqdm(epochs_it, desc="epochs", unit="epoch", file=sys.stderr)
+    net.train()
+    for epoch in epochs_it:
+        perm = torch.randperm(len(X), generator=gen)
+        for i in range(steps_per_epoch):
+            idx = perm[i * batch_size:(i + 1) * batch_size]
+            loss = _weighted_bce(net(xt[idx])[:, 0], yt[idx], pw)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+        rec = evaluate(epoch, time.perf_counter() - t0)
+        history.append(rec)
+        if log is not None:
+            log(_format_record(rec))
+    net.eval()
+    model.meta = {"hidden": hidden, "epochs": epochs, "batch_size": batch_size, "lr": lr,
+                  "pos_weight": pw, "n_train": int(len(X)), "train_positive_fraction": float(y.mean()),
+                  "train_seconds": time.perf_counter() - t0, "final": history[-1], "data": dict(data.meta)}
+    return model, history
+
+
+def _format_record(rec: dict) -> str:
+    parts = [f"epoch {rec['epoch']:3d}", f"{rec['seconds']:6.1f} s", f"train {rec['train_loss']:.4f}"]
+    if "holdout_loss" in rec:
+        parts += [f"holdout {rec['holdout_loss']:.4f}", f"acc+ {rec['holdout_acc_pos']:.3f}",
+                  f"acc- {rec['holdout_acc_neg']:.3f}", f"bal {rec['holdout_acc_balanced']:.3f}",
+                  f"prec {rec['holdout_acc_precision']:.3f}"]
+    return "  ".join(parts)
+
+
+# ----------------------------------------------------------------------------- the check
+class LearnedCheck:
+    """The learned constraint check for one scene, with the ``check`` signature of
+    :func:`~bite_transfer_planner.goals.sampling.sample_feasible_goals`:
+    ``check(mouth, vertices, edges, T_mouth_food (B, 4, 4)) -> bool (B,)``.
+
+    The food (M) and its pose on the fork (p_f) come from ``scene``; the mouth dims from the
+    ``mouth`` argument; ``vertices``/``edges`` are ignored (the food is described by its
+    features).  ``model``: a ConstraintModel, else loaded (cached) from ``model_path``
+    (default: the shipped models/constraint_mlp.pt).  Predictions are ``p > threshold``.
+    """
+
+    def __init__(self, model_path=None, scene: Scene | None = None, threshold: float = 0.5,
+                 model: ConstraintModel | None = None):
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"threshold: must be in (0, 1), got {threshold!r}")
+        path = Path(model_path) if model_path is not None else DEFAULT_MODEL_PATH
+        self.model = model if model is not None else _cached_model(str(path.resolve()))
+        self.threshold = float(threshold)
+        self.scene = scene
+        self._food_feat = None
+        if scene is not None:
+            self._food_feat = scene_features(scene.mouth, scene.food, scene.T_fork_food)
+
+    def bind(self, scene: Scene, threshold: float | None = None) -> LearnedCheck:
+        """A check for ``scene`` sharing this one's model."""
+        return LearnedCheck(scene=scene, threshold=self.threshold if threshold is None else threshold,
+                            model=self.model)
+
+    def probabilities(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
+        """(B,) predicted probability that each goal satisfies the constraints."""
+        return 1.0 / (1.0 + np.exp(-self.model.logits(self._features(mouth, T_mouth_food)).astype(float)))
+
+    def _features(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
+        if self._food_feat is None:
+            raise ValueError("LearnedCheck: not bound to a scene (use bind(scene))")
+        if not isinstance(mouth, MouthModel):
+            raise ValueError(f"mouth: expected a MouthModel, got {type(mouth).__name__}")
+        sf = self._food_feat.copy()
+        sf[:3] = (mouth.width, mouth.height, mouth.depth)
+        return features(sf, T_mouth_food)
+
+    def __call__(self, mouth: MouthModel, vertices, edges, T_mouth_food) -> np.ndarray:
+        return self.model.predict(self._features(mouth, T_mouth_food), self.threshold)
+
+
+def make_learned_check(scene: Scene, threshold: float = 0.5, model_path=None,
+                       model: ConstraintModel | None = None) -> LearnedCheck:
+    """The learned ``check`` for ``scene`` (see :class:`LearnedCheck`)."""
+    return LearnedCheck(model_path, scene=scene, threshold=threshold, model=model)
+
+
+def sample_goals_learned(scene: Scene, rng: np.random.Generator, threshold: float = 0.5,
+                         model_path=None, model: ConstraintModel | None = None, distribution=None):
+    """Algorithm 1 with the learned check instead of the projection (SamplingResult)."""
+    check = make_learned_check(scene, threshold, model_path, model)
+    return sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, scene.params, rng,
+                                 check=check, distribution=distribution)
+
+
+def find_goals_learned(scene: Scene, seed: int = 0, threshold: float = 0.5, model_path=None,
+                       model: ConstraintModel | None = None, **kwargs):
+    """goals.find_goals with Learned Constraints sampling (paper Appendix A): the learned check
+    filters the D_g batches, and the cluster centres get the extra exact check (goals.find_goals
+    applies the ground-truth label to them first when the sampling check is not the scene's,
+    then IK and fcl).  ``kwargs`` go to find_goals (comfort, q_seed, distribution,
+    prefer_efficient)."""
+    from bite_transfer_planner.goals.representatives import find_goals
+
+    return find_goals(scene, seed, check=make_learned_check(scene, threshold, model_path, model), **kwargs)
+
+
+# ----------------------------------------------------------------------------- CLI
+def _cmd_train(args) -> int:
+    torch.set_num_threads(args.threads)
+    t0 = time.perf_counter()
+    data = make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True)
+    t_data = time.perf_counter() - t0
+    train_set, hold = data.split(args.holdout, seed=args.seed)
+    print(f"data: {len(data)} samples from {data.meta['n_scenes']} scenes in {t_data:.1f} s, "
+          f"{100 * data.positive_fraction:.2f} % constraint-satisfying; "
+          f"train {len(train_set)}, holdout {len(hold)}")
+    model, hist = train(train_set, hold, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                        hidden=args.hidden, seed=args.seed, progress=False, log=print)
+    model.meta["data_seconds"] = t_data
+    out = save(model, args.out)
+    final = hist[-1]
+    print(f"trained in {model.meta['train_seconds']:.1f} s; holdout accuracy: non-colliding "
+          f"{final['holdout_acc_pos']:.3f}, colliding {final['holdout_acc_neg']:.3f}, balanced "
+          f"{final['holdout_acc_balanced']:.3f}; saved {out} ({out.stat().st_size / 1024:.1f} KiB)")
+    return 0
+
+
+def _cmd_evaluate(args) -> int:
+    torch.set_num_threads(args.threads)
+    model = load(args.model)
+    print(f"model: {args.model or DEFAULT_MODEL_PATH} (hidden {model.meta.get('hidden')}, "
+          f"trained on {model.meta.get('n_train')} samples)")
+    hold = make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True)
+    prob = model.predict_proba(hold.X)
+    print(f"holdout: {len(hold)} samples from {hold.meta['n_scenes']} unseen scenes (seed {args.seed}), "
+          f"{100 * hold.positive_fraction:.2f} % constraint-satisfying")
+    print("  threshold  acc non-colliding  acc colliding  balanced  precision")
+    for th in sorted({args.threshold, 0.5, 0.8, 0.95}):
+        a = accuracy(prob > th, hold.y)
+        print(f"  {th:9.2f}  {a['pos']:17.3f}  {a['neg']:13.3f}  {a['balanced']:8.3f}  {a['precision']:9.3f}")
+    rng = np.random.default_rng(args.seed + 1)
+    t_proj, t_learn, quality, n_proj = [], [], [], []
+    for _ in range(args.scenes):
+        scene = random_scene(rng)
+        check = make_learned_check(scene, args.threshold, model=model)
+        r0 = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, scene.params,
+                                   np.random.default_rng(int(rng.integers(2**31))), check=scene.goal_batch_check)
+        r1 = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, scene.params,
+                                   np.random.default_rng(int(rng.integers(2**31))), check=check)
+        t_proj.append(r0.elapsed)
+        t_learn.append(r1.elapsed)
+        n_proj.append(r0.n_goals)
+        if r1.n_goals:
+            true = scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, r1.goals)
+            quality.append(float(true.mean()))
+    n = scene.params.n_samples
+    print(f"sampling {n} goals over {args.scenes} random scenes (threshold {args.threshold}):")
+    print(f"  projection check: {np.mean(t_proj) * 1e3:7.1f} +- {np.std(t_proj) * 1e3:6.1f} ms "
+          f"({np.mean(n_proj):.0f} goals on average)")
+    print(f"  learned check:    {np.mean(t_learn) * 1e3:7.1f} +- {np.std(t_learn) * 1e3:6.1f} ms")
+    if quality:
+        print(f"  sample quality (learned goals passing the true check): "
+              f"{100 * np.mean(quality):.1f} +- {100 * np.std(quality):.1f} %")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Learned Constraints: train / evaluate the goal-check MLP.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    tr = sub.add_parser("train", help="generate data, train and save a model")
+    tr.add_argument("--samples", type=int, default=300_000)
+    tr.add_argument("--goals-per-scene", type=int, default=2048)
+    tr.add_argument("--holdout", type=float, default=0.1, help="fraction of scenes held out")
+    tr.add_argument("--epochs", type=int, default=30)
+    tr.add_argument("--batch-size", type=int, default=1024)
+    tr.add_argument("--lr", type=float, default=3e-3)
+    tr.add_argument("--hidden", type=int, default=128)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--threads", type=int, default=2)
+    tr.add_argument("--out", default=str(DEFAULT_MODEL_PATH))
+    ev = sub.add_parser("evaluate", help="holdout accuracy and sampling time/quality")
+    ev.add_argument("--model", default=None)
+    ev.add_argument("--samples", type=int, default=100_000)
+    ev.add_argument("--goals-per-scene", type=int, default=2048)
+    ev.add_argument("--seed", type=int, default=12345)
+    ev.add_argument("--scenes", type=int, default=10, help="scenes for the sampling comparison")
+    ev.add_argument("--threshold", type=float, default=0.5)
+    ev.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args(argv)
+    return _cmd_train(args) if args.cmd == "train" else _cmd_evaluate(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""The whole planning pipeline behind one call (Sections III-IV, Algorithms 1-2, Appendix B).
+
+    result = BitePlanner().plan(scene, method="ce", seed=0)
+
+sample D_g -> k-medoids -> exact check of the medoids -> h-BiRRT from the start food pose
+p_0 to every checked goal (search/) -> shortcut smoothing -> the cheapest path is the
+plan, the others are alternatives.  Methods (Section IV, Eqs. 5-15; the cost table is in costs/model.py):
+
+=============  ====================================  ======================================
+method         g (cost so far, start tree)           h (heuristic to goal p_G)
+=============  ====================================  ======================================
+distance       sum d (Eq. 5)                         d(p, p_G) (Eq. 6)
+efficiency     sum d (Eq. 10)                        d + beta_E J_E(p_G) (Eq. 11)
+comfort        sum d (1 + gamma_C J_C(mid)) (12/14)  d + beta_C J_C(p_G) (Eq. 13)
+ce             sum d (1 + gamma_C J_C(mid)) (Eq. 14)  d + beta_C J_C + beta_E J_E (Eq. 15)
+fixed          distance-only planner to goals with the food type's fixed final orientation
+=============  ====================================  ======================================
+
+A BitePlanner keeps one pybullet client (the Panda) across calls, so repeated plans (the
+planner node, the evaluation) do not pay for loading the robot.  Not thread-safe: use one
+per thread or process.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from bite_transfer_core.geometry.robot import PandaFork
+
+from bite_transfer_planner.costs.comfort import ComfortCache
+from bite_transfer_planner.costs.model import CostModel, Weights
+from bite_transfer_planner.goals.fixed import fixed_distribution
+from bite_transfer_planner.goals.representatives import Goal, find_goals
+from bite_transfer_planner.scene import Scene
+from bite_transfer_planner.search.smoothing import edge_costs, shortcut
+from bite_transfer_planner.search.timing import timing
+from bite_transfer_planner.search.tree import HBiRRT
+
+METHODS = ("ce", "comfort", "efficiency", "distance", "fixed")
+
+
+class Status(enum.IntEnum):
+    """Outcome of a plan; the values equal bite_transfer_msgs/srv/PlanBite's constants."""
+
+    SUCCESS = 0
+    INVALID_REQUEST = 1
+    NO_FEASIBLE_GOALS = 2
+    PLANNING_FAILED = 3
+    TIMEOUT = 4
+    BUSY = 5
+
+
+@dataclass
+class Plan:
+    """One path from the start to a goal.
+
+    food_poses (L, 4, 4): T_mouth_food waypoints; fork_poses (L, 4, 4): T_base_forktip;
+    joints (L, 7) [rad]; times (L,) [s] time_from_start at bounded velocity;
+    comfort_cost J_C(p_G) (Eq. 13), efficiency_cost J_E(p_G) (Eq. 9), distance_cost sum d [m],
+    path_cost g over the path, total_cost = g + the method's goal terms.
+    """
+
+    method: str
+    food_poses: np.ndarray
+    fork_poses: np.ndarray
+    joints: np.ndarray
+    times: np.ndarray
+    comfort_cost: float
+    efficiency_cost: float
+    distance_cost: float
+    path_cost: float
+    total_cost: float
+    goal_index: int = -1
+
+
+@dataclass
+class PlanResult:
+    """status (a :class:`Status`), a human message, the plan (None unless SUCCESS),
+    the alternatives (one per other reached goal, cheapest first) and timings [s]
+    (sampling, clustering, checking, planning, total)."""
+
+    status: Status
+    message: str
+    plan: Plan | None = None
+    alternatives: list[Plan] = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    goalset: object | None = None
+    stats: dict = field(default_factory=dict)
+
+
+class BitePlanner:
+    """Holds the robot model across plans; ``plan()`` runs the pipeline for a scene."""
+
+    def __init__(self):
+        self.robot = PandaFork()
+
+    def close(self) -> None:
+        self.robot.close()
+
+    def __enter__(self) -> BitePlanner:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def plan(self, scene, method: str = "ce", weights: Weights | None = None, seed: int = 0,
+             timeout: float | None = None, start_q: np.ndarray | None = None) -> PlanResult:
+        """Plan one bite for ``scene`` (its ``robot`` is replaced by this planner's)."""
+        t0 = time.perf_counter()
+        if method not in METHODS:
+            return PlanResult(Status.INVALID_REQUEST, f"method: unknown '{method}', expected one of "
+                                               f"{', '.join(METHODS)}")
+        scene.use_robot(self.robot)
+        # Bad requests come back as INVALID_REQUEST (validated first); anything raised while
+        # planning is a bug and propagates (the node reports it as PLANNING_FAILED).
+        result = plan_bite(scene, method, weights or Weights(), seed, timeout, start_q)
+        result.timings["total"] = time.perf_counter() - t0
+        return result
+
+
+def make_plan(scene: Scene, method: str, cost: CostModel, comfort, goal: Goal, goal_index: int,
+              poses: np.ndarray, joints: np.ndarray, costs: np.ndarray | None = None) -> Plan:
+    """A Plan from waypoints; ``costs`` (L-1,) are the known edge costs (computed if None)."""
+    costs = edge_costs(cost, comfort, poses, joints) if costs is None else costs
+    g = float(np.sum(costs))
+    dist = float(sum(cost.distance(poses[i], poses[i + 1]) for i in range(len(poses) - 1)))
+    return Plan(method, poses, scene.base_forktip(poses), joints, timing(scene, poses, joints),
+                goal.comfort, goal.efficiency, dist, g, g + cost.goal_terms(goal), goal_index)
+
+
+def evaluate_plan(plan: Plan, cost: CostModel, comfort: ComfortCache) -> float:
+    """Total cost of an existing plan under another method's cost model (e.g. fixed vs ce)."""
+    g = float(np.sum(edge_costs(cost, comfort, plan.food_poses, plan.joints)))
+    return g + cost.beta_c * plan.comfort_cost + cost.beta_e * plan.efficiency_cost
+
+
+def validate_request(scene: Scene, method: str, weights: Weights | None, timeout: float | None,
+                     start_q: np.ndarray | None) -> tuple[CostModel, np.ndarray, float]:
+    """(cost model, start joints, time budget [s]); ValueError naming the field if invalid."""
+    params = scene.params
+    if timeout is not None and (not math.isfinite(timeout) or timeout < 0):
+        raise ValueError(f"timeout: must be non-negative, got {timeout}")
+    budget = params.rrt_timeout if not timeout else timeout
+    cost = CostModel.for_method("distance" if method == "fixed" else method, params, weights)
+    robot = scene.robot
+    q0 = robot.home.copy() if start_q is None else np.asarray(start_q, float)
+    if q0.shape != (7,) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"start: need 7 finite joint positions, got {q0.tolist()}")
+    outside = np.flatnonzero((q0 < robot.lower - 1e-6) | (q0 > robot.upper + 1e-6))
+    if outside.size:
+        raise ValueError(f"start: {robot.joint_names[outside[0]]} = {q0[outside[0]]:.3f} rad is outside "
+                         f"[{robot.lower[outside[0]]:.3f}, {robot.upper[outside[0]]:.3f}]")
+    return cost, q0, budget
+
+
+def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeout: float | None = None,
+              start_q: np.ndarray | None = None, comfort: ComfortCache | None = None) -> PlanResult:
+    """The pipeline: goals (goals.py; fixed-orientation goals for ``fixed``), h-BiRRT to every
+    goal, smoothing, pick. See planner.BitePlanner.plan for the public entry point."""
+    t0 = time.perf_counter()
+    params = scene.params
+    try:
+        cost, q0, budget = validate_request(scene, method, weights, timeout, start_q)
+    except ValueError as exc:
+        return PlanResult(Status.INVALID_REQUEST, str(exc))
+    t_start = scene.food_pose_at(q0)
+    start_check = scene.exact_state_check(t_start, q0)
+    if not start_check.ok:
+        return PlanResult(Status.PLANNING_FAILED, f"start pose in collision with the face/mouth: {start_check.reason}")
+    own = comfort is None
+    comfort = comfort or ComfortCache(scene)
+    try:
+        distribution = fixed_distribution(scene) if method == "fixed" else None
+        check = None
+        if params.sampler == "learned":
+            from bite_transfer_planner.goals.learned import make_learned_check
+
+            check = make_learned_check(scene, params.learned_threshold)
+        goalset = find_goals(scene, seed, comfort, q_seed=q0, distribution=distribution,
+                             prefer_efficient=params.efficient_representatives and cost.beta_e > 0, check=check)
+        timings = {"sampling": goalset.timings["sampling"], "clustering": goalset.timings["clustering"],
+                   "checking": goalset.timings["checking"] + goalset.timings["costs"]}
+        if not goalset.goals:
+            return PlanResult(Status.NO_FEASIBLE_GOALS, goalset.reason, timings=timings, goalset=goalset)
+        t_plan = time.perf_counter()
+        deadline = t_plan + max(0.0, budget - (t_plan - t0) if timeout else budget)
+        rng = np.random.default_rng(seed)
+        rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline)
+        rrt.run()
+        # Raw paths for every reached goal; the cheapest few are smoothed (smoothing never
+        # raises a cost, so a smoothed path can only overtake raw ones), then all are ranked.
+        plans = [make_plan(scene, method, cost, rrt.comfort, goalset.goals[k], k, *rrt.path(k))
+                 for k in sorted(rrt.connections)]
+        plans.sort(key=lambda p: p.total_cost)
+        for n, raw in enumerate(plans[:params.smooth_best]):
+            poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
+                                            params.shortcut_iterations, rng, params.rrt_step)
+            plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
+                                 raw.goal_index, poses, joints, costs)
+        plans.sort(key=lambda p: p.total_cost)
+        timings["planning"] = time.perf_counter() - t_plan
+        stats = {"iterations": rrt.iterations, "start_nodes": rrt.start.n,
+                 "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
+                 "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
+                 "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
+                                                                               - set(rrt.connections))}
+        if not plans:
+            status = Status.TIMEOUT if rrt.timed_out else Status.PLANNING_FAILED
+            why = "time budget" if rrt.timed_out else "iteration budget"
+            return PlanResult(status, f"h-BiRRT reached none of {len(goalset.goals)} goals within the {why}",
+                              timings=timings, goalset=goalset, stats=stats)
+        msg = f"reached {len(plans)} of {len(goalset.goals)} goals"
+        return PlanResult(Status.SUCCESS, msg, plans[0], plans[1:], timings, goalset, stats)
+    finally:
+        if own:
+            comfort.close()

@@ -1,0 +1,86 @@
+"""Edge validity of the h-BiRRT (Algorithm 2, Appendix B): C0/C1 along an edge, IK continuity."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from bite_transfer_core.geometry.robot import HAND_LINK_NAMES, LINK_NAMES
+from bite_transfer_core.metric import pose_distance
+from bite_transfer_core.transforms import interpolate_poses
+
+from bite_transfer_planner.scene import Scene
+
+
+class MotionChecker:
+    """Edge validity: projection check of the rigid food+fork+hand along the edge, IK
+    continuity, and the other links in front of the face plane (C1)."""
+
+    def __init__(self, scene: Scene, params):
+        self.scene = scene
+        self.params = params
+        meshes = scene._link_tris()
+        verts, ids = [], []
+        for k, name in enumerate(LINK_NAMES):
+            if name in HAND_LINK_NAMES:
+                continue  # rigid with the food: checked by the projection with the fork
+            v = meshes[name][0]
+            verts.append(v)
+            ids.append(np.full(len(v), k))
+        self.link_vertices = np.concatenate(verts)
+        self.link_ids = np.concatenate(ids)
+        # per-link bounding spheres (centre in the link frame, radius): most configurations
+        # keep every link sphere in front of the face and need no vertex test
+        self.sphere_links = np.array(sorted(set(self.link_ids.tolist())))
+        self.sphere_centres = np.array([0.5 * (self.link_vertices[self.link_ids == k].min(0)
+                                               + self.link_vertices[self.link_ids == k].max(0))
+                                        for k in self.sphere_links])
+        self.sphere_radii = np.array([np.linalg.norm(self.link_vertices[self.link_ids == k] - c, axis=1).max()
+                                      for k, c in zip(self.sphere_links, self.sphere_centres)])
+        self.n_ik = 0
+        self.n_edges = 0
+        self.failures = {"rigid": 0, "ik": 0, "joint_step": 0, "links": 0}
+
+    def rigid_ok(self, poses: np.ndarray) -> bool:
+        """Food, fork and hand at poses (B, 4, 4): C0 and C1 by projection, all must pass."""
+        return bool(np.all(self.scene.motion_batch_check(poses)))
+
+    def links_ok(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
+        """No non-hand link vertex behind the face plane along the joint interpolation."""
+        n = max(1, int(math.ceil(np.max(np.abs(q_b - q_a)) / self.params.link_check_step)))
+        robot = self.scene.robot
+        t_mb = self.scene.T_mouth_base
+        for s in np.linspace(1.0 / n, 1.0, n):
+            links = t_mb @ robot.fk_links_array(q_a + s * (q_b - q_a))
+            sl = links[self.sphere_links]
+            zc = np.einsum("nj,nj->n", sl[:, 2, :3], self.sphere_centres) + sl[:, 2, 3]
+            if np.all(zc - self.sphere_radii > 0.0):
+                continue
+            r = links[self.link_ids, 2, :3]
+            z = np.einsum("nj,nj->n", r, self.link_vertices) + links[self.link_ids, 2, 3]
+            if z.min() <= 0.0:
+                return False
+        return True
+
+    def edge(self, t_a, q_a, t_b, q_b=None):
+        """(ok, q_b): validity of the motion from (t_a, q_a) to t_b; IK for q_b if not given."""
+        self.n_edges += 1
+        d = pose_distance(t_a, t_b, self.params.rotation_weight)
+        n = max(1, int(math.ceil(d / self.params.edge_resolution)))
+        if not self.rigid_ok(interpolate_poses(t_a, t_b, np.arange(1, n + 1) / n)):
+            self.failures["rigid"] += 1
+            return False, None
+        if q_b is None:
+            self.n_ik += 1
+            res = self.scene.ik(t_b, q_a, local=True)
+            if not res.success:
+                self.failures["ik"] += 1
+                return False, None
+            q_b = res.q
+        if np.max(np.abs(q_b - q_a)) > self.params.max_joint_step:
+            self.failures["joint_step"] += 1
+            return False, None
+        if not self.links_ok(q_a, q_b):
+            self.failures["links"] += 1
+            return False, None
+        return True, q_b

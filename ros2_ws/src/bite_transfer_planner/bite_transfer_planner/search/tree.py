@@ -1,0 +1,217 @@
+"""Heuristic-guided bidirectional RRT, h-BiRRT (Algorithm 2, Appendix B; costs Eqs. 5-15).
+
+One start tree S rooted at the start food pose p_0 and one goal tree G_k per checked goal
+(goals.py). Each iteration samples an unconnected goal tree with a probability that favours
+a low predicted cost (d(p_0, p_G^k) plus the method's goal terms), grows the smaller of S and
+G_k toward a random pose and greedily connects the other one to the new node (RRT-Connect).
+The node that grows is chosen among the k nearest (pose metric, costs/distance.py) by the
+Urmson-Simmons quality (Eq. 16)
+
+    m_q = 1 - (c_i - c*) / (c_max - c*),     c_i = g_i + h_i,
+
+with c* the root's (optimistic) total cost and c_max the tree's worst; S uses the method's
+cost-so-far g and heuristic h, the goal trees the distance heuristic to p_0.
+
+Every node is a food pose in the mouth frame with its joint angles. An edge is valid when
+(i) the food, fork and hand pass the projection check (C0/C1) at ``edge_resolution`` along
+it, (ii) the end pose has an IK solution within ``max_joint_step`` of its parent's joints
+(IK continuity), and (iii) no other robot link crosses the face plane at the joint
+interpolation between them (C1). Paths get shortcut smoothing that never raises their cost;
+the cheapest path is the plan. Budgets: ``rrt_max_iterations`` and ``rrt_timeout``;
+deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from bite_transfer_core.transforms import interpolate_poses, make_transform, matrix_to_quat, quat_slerp, quat_to_matrix
+
+from bite_transfer_planner.costs.comfort import ComfortCache
+from bite_transfer_planner.costs.model import CostModel
+from bite_transfer_planner.goals.representatives import Goal
+from bite_transfer_planner.scene import Scene
+from bite_transfer_planner.search.motion import MotionChecker
+
+
+class Tree:
+    """Nodes: T (N, 4, 4) food poses, q (N, 7), parent (N,), g (N,) cost so far."""
+
+    def __init__(self, t_root: np.ndarray, q_root: np.ndarray, cap: int = 512):
+        self.T = np.zeros((cap, 4, 4))
+        self.pos = np.zeros((cap, 3))
+        self.quat = np.zeros((cap, 4))
+        self.q = np.zeros((cap, 7))
+        self.parent = np.full(cap, -1, dtype=int)
+        self.g = np.zeros(cap)
+        self.n = 0
+        self.add(t_root, q_root, -1, 0.0)
+
+    def add(self, t, q, parent: int, g: float) -> int:
+        if self.n == len(self.g):
+            for name in ("T", "pos", "quat", "q", "parent", "g"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
+        i = self.n
+        self.T[i], self.q[i], self.parent[i], self.g[i] = t, q, parent, g
+        self.pos[i] = t[:3, 3]
+        self.quat[i] = matrix_to_quat(t[:3, :3])
+        self.n += 1
+        return i
+
+    def distances(self, t: np.ndarray, w: float) -> np.ndarray:
+        """Pose-metric distance (N,) of every node to pose t (4, 4)."""
+        dp = np.linalg.norm(self.pos[:self.n] - t[:3, 3], axis=1)
+        dot = np.abs(self.quat[:self.n] @ matrix_to_quat(t[:3, :3]))
+        return dp + w * 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+    def path_to_root(self, i: int) -> list[int]:
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = int(self.parent[i])
+        return out
+
+
+
+class HBiRRT:
+    """Algorithm 2 for one scene, start and goal set."""
+
+    def __init__(self, scene: Scene, goals: list[Goal], t_start, q_start, cost: CostModel,
+                 comfort: ComfortCache | None, rng: np.random.Generator, deadline: float):
+        self.scene = scene
+        self.params = scene.params
+        self.goals = goals
+        self.cost = cost
+        self.comfort = comfort if cost.uses_edge_comfort else None
+        self.rng = rng
+        self.deadline = deadline
+        self.check = MotionChecker(scene, self.params)
+        self.start = Tree(t_start, q_start)
+        self.goal_trees = [Tree(g.T_mouth_food, g.q) for g in goals]
+        self.t_start = np.asarray(t_start, float)
+        self.goal_cost = np.array([cost.distance(t_start, g.T_mouth_food) + cost.goal_terms(g) for g in goals])
+        self.connections: dict[int, tuple[int, int]] = {}
+        self.abandoned: list[int] = []
+        self.iterations = 0
+        self.timed_out = False
+        self._q_start = matrix_to_quat(self.t_start[:3, :3])
+        self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
+        pts = np.array([t_start[:3, 3]] + [g.T_mouth_food[:3, 3] for g in goals])
+        m = self.params.rrt_sample_margin
+        self.box = (pts.min(axis=0) - m, pts.max(axis=0) + m)
+
+    # --- sampling ------------------------------------------------------------------------
+    def random_pose(self, k: int) -> np.ndarray:
+        """A random food pose: uniform in the start-goals box; rotation between the start's and
+        goal k's, perturbed by up to 0.3 rad."""
+        pos = self.rng.uniform(*self.box)
+        quat = quat_slerp(self._q_start, self._q_goals[k], self.rng.uniform())
+        axis = self.rng.normal(size=3)
+        ang = self.rng.uniform(0.0, 0.3)
+        half = 0.5 * ang
+        dq = np.concatenate([axis / np.linalg.norm(axis) * math.sin(half), [math.cos(half)]])
+        r = quat_to_matrix(dq) @ quat_to_matrix(quat)
+        return make_transform(r, pos)
+
+    def pick_goal_tree(self, open_goals: list[int]) -> int:
+        c = self.goal_cost[open_goals]
+        tau = 0.5 * (c.max() - c.min()) + 1e-6
+        p = np.exp(-(c - c.min()) / tau)
+        return open_goals[int(self.rng.choice(len(open_goals), p=p / p.sum()))]
+
+    # --- growth --------------------------------------------------------------------------
+    def _heuristic(self, tree: Tree, k: int) -> np.ndarray:
+        """h (N,) of every node of ``tree`` toward its target (start tree -> goal k, goal tree -> p_0)."""
+        w = self.cost.rotation_weight
+        if tree is self.start:
+            return tree.distances(self.goals[k].T_mouth_food, w) + self.cost.goal_terms(self.goals[k])
+        return tree.distances(self.t_start, w)
+
+    def _select(self, tree: Tree, k: int, target: np.ndarray) -> int:
+        """Among the k nearest nodes to target, pick by the quality m_q (Eq. 16)."""
+        d = tree.distances(target, self.cost.rotation_weight)
+        kn = min(self.params.rrt_knn, tree.n)
+        near = np.argpartition(d, kn - 1)[:kn] if tree.n > kn else np.arange(tree.n)
+        c = tree.g[:tree.n] + self._heuristic(tree, k)
+        c_star, c_max = c[0], c.max()
+        if c_max - c_star <= 1e-12:
+            return int(near[np.argmin(d[near])])
+        mq = np.clip(1.0 - (c[near] - c_star) / (c_max - c_star), self.params.rrt_quality_floor, 1.0)
+        return int(near[self.rng.choice(len(near), p=mq / mq.sum())])
+
+    def _steer(self, t_from: np.ndarray, t_to: np.ndarray) -> tuple[np.ndarray, bool]:
+        d = self.cost.distance(t_from, t_to)
+        if d <= self.params.rrt_step:
+            return t_to, True
+        return interpolate_poses(t_from, t_to, [self.params.rrt_step / d])[0], False
+
+    def _add_edge(self, tree: Tree, i: int, t_new, q_new=None) -> int | None:
+        ok, q = self.check.edge(tree.T[i], tree.q[i], t_new, q_new)
+        if not ok:
+            return None
+        if tree is self.start:
+            g = tree.g[i] + self.cost.edge(self.comfort, tree.T[i], tree.q[i], t_new, q)
+        else:
+            g = tree.g[i] + self.cost.distance(tree.T[i], t_new)
+        return tree.add(t_new, q, i, g)
+
+    def extend(self, tree: Tree, k: int, target: np.ndarray) -> int | None:
+        i = self._select(tree, k, target)
+        t_new, _ = self._steer(tree.T[i], target)
+        return self._add_edge(tree, i, t_new)
+
+    def connect(self, tree: Tree, t_target: np.ndarray, q_target: np.ndarray) -> int | None:
+        """Greedy RRT-Connect: grow ``tree`` toward t_target; the index of the node from which
+        the final edge onto the target (with its joints q_target) is valid, or None."""
+        w = self.cost.rotation_weight
+        i = int(np.argmin(tree.distances(t_target, w)))
+        for _ in range(self.params.rrt_connect_steps):
+            t_new, reached = self._steer(tree.T[i], t_target)
+            if reached:
+                ok, _ = self.check.edge(tree.T[i], tree.q[i], t_target, q_target)
+                return i if ok else None
+            j = self._add_edge(tree, i, t_new)
+            if j is None:
+                return None
+            i = j
+        return None
+
+    def run(self) -> None:
+        open_goals = list(range(len(self.goals)))
+        attempts = np.zeros(len(self.goals), dtype=int)
+        while open_goals and self.iterations < self.params.rrt_max_iterations:
+            if time.perf_counter() > self.deadline:
+                self.timed_out = True
+                break
+            self.iterations += 1
+            k = self.pick_goal_tree(open_goals)
+            attempts[k] += 1
+            if attempts[k] > self.params.rrt_goal_attempts:
+                open_goals.remove(k)  # unreachable within its share of the budget
+                self.abandoned.append(k)
+                continue
+            gt = self.goal_trees[k]
+            ta, tb = (self.start, gt) if self.start.n <= gt.n else (gt, self.start)
+            target = self.random_pose(k) if self.rng.uniform() > 0.1 else tb.T[0]
+            a = self.extend(ta, k, target)
+            if a is None:
+                continue
+            b = self.connect(tb, ta.T[a], ta.q[a])
+            if b is None:
+                continue
+            self.connections[k] = (a, b) if ta is self.start else (b, a)
+            open_goals.remove(k)
+
+    # --- paths ---------------------------------------------------------------------------
+    def path(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Waypoints (L, 4, 4) and joints (L, 7) from p_0 to goal k (connected)."""
+        s_idx, g_idx = self.connections[k]
+        s_path = self.start.path_to_root(s_idx)[::-1]
+        g_path = self.goal_trees[k].path_to_root(g_idx)
+        gt = self.goal_trees[k]
+        t = np.concatenate([self.start.T[s_path], gt.T[g_path]])
+        q = np.concatenate([self.start.q[s_path], gt.q[g_path]])
+        return t, q
