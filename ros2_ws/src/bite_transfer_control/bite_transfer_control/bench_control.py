@@ -1,8 +1,10 @@
 """Benchmark: the per-tick cost of the control modules (what bounds the nodes' rates).
 
-    python -m bite_transfer_control.bench_control [--ticks 2000]
+    bite-transfer plan --food carrot --preset vertical --method ce --json plan.json
+    python -m bite_transfer_control.bench_control --plan plan.json [--ticks 2000]
 
-Times, over ``--ticks`` ticks of a real bite (the vertical carrot's ce plan followed on the
+Times, over ``--ticks`` ticks of a real bite (a planner's plan, e.g. the vertical carrot's ce plan, followed on
+the
 fake arm, the mouth wall 1 cm before the goal so the admittance filter works too):
 TrajectoryFollower.step, AdmittanceFilter.step, FTCalibration.compensate, Watchdog.check,
 FakeArm.step (Jacobian + damped least squares + integration) and FakeArm.ft_raw.  Prints the
@@ -16,30 +18,27 @@ import sys
 import time
 
 import numpy as np
+from bite_transfer_core.geometry.robot import PandaFork
+
+from bite_transfer_control.admittance import AdmittanceFilter
+from bite_transfer_control.fake_arm import FakeArm, MouthWall
+from bite_transfer_control.follower import TrajectoryFollower
+from bite_transfer_control.ft_compensation import calibrate
+from bite_transfer_control.plan_file import load_plan
+from bite_transfer_control.watchdog import Watchdog
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--dt", type=float, default=0.01, help="control tick [s]")
+    ap.add_argument("--plan", required=True, help="a plan JSON written by `bite-transfer plan --json`")
     args = ap.parse_args(argv)
-
-    from bite_transfer_core.geometry.robot import PandaFork
-    from bite_transfer_planner.pipeline import BitePlanner
-    from bite_transfer_planner.scene import Scene
-
-    from bite_transfer_control.admittance import AdmittanceFilter
-    from bite_transfer_control.fake_arm import FakeArm, MouthWall
-    from bite_transfer_control.follower import TrajectoryFollower
-    from bite_transfer_control.ft_compensation import calibrate
-    from bite_transfer_control.watchdog import Watchdog
-
-    scene = Scene.build("carrot", "vertical")
-    with BitePlanner() as planner:
-        plan = planner.plan(scene, "ce", seed=0).plan
-    if plan is None:
-        print("bench_control: no plan", file=sys.stderr)
-        return 1
+    try:
+        plan = load_plan(args.plan)
+    except ValueError as exc:
+        print(f"bench_control: {exc}", file=sys.stderr)
+        return 2
     names = ("follower.step", "admittance.step", "compensate", "watchdog.check", "arm.step", "arm.ft_raw")
     times = {n: [] for n in names}
     with PandaFork() as robot:
@@ -49,9 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         readings = [arm.ft_raw(q=q) for q in qs]
         cal = calibrate(np.array([f for f, _ in readings]), np.array([t for _, t in readings]),
                         np.array([arm.sensor_pose(q)[:3, :3] for q in qs]))
-        t_mouth_fork = np.linalg.inv(scene.T_base_mouth) @ np.asarray(plan.fork_poses)
+        t_mouth_fork = plan.mouth_fork_poses
         goal_z = t_mouth_fork[-1, 2, 3]
-        wall = MouthWall(scene.T_base_mouth, z_wall=goal_z + 0.01)
+        wall = MouthWall(plan.T_base_mouth, z_wall=goal_z + 0.01)
         filt, watchdog = AdmittanceFilter(), Watchdog()
         follower = TrajectoryFollower(t_mouth_fork)
 
@@ -68,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
             watchdog.on_ft(np.concatenate([f_raw, t_raw]), now)
             r = arm.sensor_pose()[:3, :3]
             f_sensor, _ = timed("compensate", cal.compensate, f_raw, t_raw, r)
-            cmd = timed("follower.step", follower.step, fork, scene.T_base_mouth, args.dt)
+            cmd = timed("follower.step", follower.step, fork, plan.T_base_mouth, args.dt)
             twist, _ = timed("admittance.step", filt.step, r @ f_sensor, cmd.twist, args.dt)
             watchdog.on_cmd(twist, now)
             if timed("watchdog.check", watchdog.check, now).stop:

@@ -70,7 +70,7 @@ class FakeArm:
     """Joint state, twist integration and F/T readings of the simulated Panda + fork + sensor."""
 
     def __init__(self, robot, q0=None, params: FakeArmParams | None = None, seed: int = 0):
-        self.robot = robot  # a bite_transfer_planner PandaFork (not thread-safe: one owner)
+        self.robot = robot  # a bite_transfer_core PandaFork (not thread-safe: one owner)
         self.params = params or FakeArmParams()
         self.q = np.array(robot.home if q0 is None else q0, dtype=float)
         if self.q.shape != (7,) or not np.all(np.isfinite(self.q)):

@@ -1,11 +1,12 @@
 """Pictures of the control loops (matplotlib, Agg backend), with the figures printed.
 
-    python -m bite_transfer_control.render [--out docs/results/control_loops.png] [--seed 0]
+    bite-transfer plan --food carrot --preset vertical --method ce --json plan.json
+    python -m bite_transfer_control.render --plan plan.json [--out docs/results/control_loops.png]
 
 Three panels:
 1. the admittance filter (Eqs. 19-20) against a spring-like mouth (kinematic.run_contact): the
    contact force with and without the filter, and the band F_th;
-2. the trajectory follower on a real planner path (carrot, vertical preset, ce) while the mouth
+2. the trajectory follower on a real planner path (``--plan``: e.g. the vertical carrot's ce plan) while the mouth
    moves 2 cm up and 1 cm toward the robot after 2 s: the planned fork_tip path and the
    followed one, both relative to the mouth at each instant (side view: mouth y over z);
 3. the follower's linear speed and rotation rate with their bounds.
@@ -16,16 +17,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from bite_transfer_control.admittance import AdmittanceFilter, AdmittanceParams  # noqa: E402
-from bite_transfer_control.follower import FollowerParams, TrajectoryFollower  # noqa: E402
-from bite_transfer_control.kinematic import run_contact, run_follower  # noqa: E402
+from bite_transfer_control.admittance import AdmittanceFilter, AdmittanceParams
+from bite_transfer_control.follower import FollowerParams, TrajectoryFollower
+from bite_transfer_control.kinematic import run_contact, run_follower
+from bite_transfer_control.plan_file import load_plan
 
 
 def _moving_mouth(t_base_mouth: np.ndarray, after: float, shift) -> callable:
@@ -41,27 +39,23 @@ def _moving_mouth(t_base_mouth: np.ndarray, after: float, shift) -> callable:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="control_loops.png")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--plan", required=True, help="a plan JSON written by `bite-transfer plan --json`")
     args = ap.parse_args(argv)
-
-    from bite_transfer_planner.pipeline import BitePlanner
-    from bite_transfer_planner.scene import Scene
+    try:
+        plan = load_plan(args.plan)
+    except ValueError as exc:
+        print(f"render: {exc}", file=sys.stderr)
+        return 2
 
     admittance = AdmittanceParams()
     t_c, f_with = run_contact(AdmittanceFilter(admittance))
     _, f_without = run_contact(None)
 
-    scene = Scene.build("carrot", "vertical")
-    with BitePlanner() as planner:
-        result = planner.plan(scene, "ce", seed=args.seed)
-    if result.plan is None:
-        print(f"render: no plan: {result.status}: {result.message}", file=sys.stderr)
-        return 1
-    t_mouth_fork = np.linalg.inv(scene.T_base_mouth) @ np.asarray(result.plan.fork_poses)
+    t_mouth_fork = plan.mouth_fork_poses
     params = FollowerParams()
     follower = TrajectoryFollower(t_mouth_fork, params)
-    mouth_at = _moving_mouth(scene.T_base_mouth, 2.0, [0.0, 0.02, 0.01])
-    run = run_follower(follower, scene.T_base_mouth @ t_mouth_fork[0], mouth_at, t_max=60.0)
+    mouth_at = _moving_mouth(plan.T_base_mouth, 2.0, [0.0, 0.02, 0.01])
+    run = run_follower(follower, plan.T_base_mouth @ t_mouth_fork[0], mouth_at, t_max=60.0)
     rel = np.einsum("kij,kjl->kil", np.linalg.inv(run.mouths), run.forks)  # fork in the mouth frame
     final_err = float(np.linalg.norm(rel[-1, :3, 3] - t_mouth_fork[-1, :3, 3]))
 

@@ -14,7 +14,6 @@ from bite_transfer_core.geometry.foods import (
 )
 from bite_transfer_core.geometry.mouth import MouthModel
 from bite_transfer_core.transforms import axis_angle_to_matrix
-from bite_transfer_planner.params import PlannerParams
 
 
 @pytest.mark.parametrize("food_type", FOOD_TYPES)
@@ -127,7 +126,7 @@ def test_make_food_errors():
 
 
 def test_mouth_model():
-    m = MouthModel.from_params(PlannerParams())
+    m = MouthModel(0.055, 0.045, 0.06)
     assert (m.width, m.height, m.depth) == (0.055, 0.045, 0.06)
     assert m.inside_ellipse(np.array([0.027, 0.0]))
     assert not m.inside_ellipse(np.array([0.028, 0.0]))

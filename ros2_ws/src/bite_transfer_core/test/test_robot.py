@@ -3,6 +3,7 @@
 import numpy as np
 import pybullet as p
 import pytest
+from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
 from bite_transfer_core.geometry.fork import (
     FORK_TIP_OFFSET,
     T_HAND_FORKTIP,

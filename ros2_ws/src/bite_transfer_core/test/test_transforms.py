@@ -1,4 +1,4 @@
-"""transforms.py and params.py: conversions round-trip, validation names the field."""
+"""transforms.py: conversions round-trip, validation names the field."""
 
 import math
 
@@ -16,7 +16,6 @@ from bite_transfer_core.transforms import (
     transform_points,
     validate_quaternion,
 )
-from bite_transfer_planner.params import PlannerParams
 
 
 def test_quaternion_matrix_roundtrip_batch():
@@ -61,19 +60,3 @@ def test_bad_quaternions_and_poses_name_the_field():
         Pose.from_dict({"quaternion": [0, 0, 0, 1]}, "goal")
     p = Pose.from_dict({"position": [0.1, 0, 0], "quaternion": [0, 0, 0, 1]})
     assert Pose.from_dict(p.to_dict()).to_dict() == p.to_dict()
-
-
-def test_params_table_ii_defaults_and_validation():
-    p = PlannerParams()
-    assert (p.n_samples, p.n_clusters, p.efficiency_root, p.alpha, p.r_up, p.r_down, p.r_side,
-            p.beta_e, p.beta_c, p.gamma_c) == (150, 15, 3.0, 1.0, 1.5, 1.0, 1.0, 1.0, 10.0, 10.0)
-    assert (p.ray_grid_n, p.ray_grid_m) == (16, 16)
-    with pytest.raises(ValueError, match="alpha"):
-        PlannerParams(alpha=0.0)
-    with pytest.raises(ValueError, match="beta_c"):
-        PlannerParams(beta_c=-1.0)
-    with pytest.raises(ValueError, match="mouth_width"):
-        PlannerParams(mouth_width=math.nan)
-    with pytest.raises(ValueError, match="n_clusters"):
-        PlannerParams(n_samples=10, n_clusters=15)
-    assert p.with_(beta_e=5.0).beta_e == 5.0

@@ -1,4 +1,5 @@
-"""ros_conversions: PlanBite request <-> library types, every bad field named (plain pytest)."""
+"""ros/conversions, ros/request, ros/markers: PlanBite request <-> library types, every bad field
+named (plain pytest)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from bite_transfer_msgs.srv import PlanBite
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.pipeline import Plan, PlanResult, Status, Weights
 from bite_transfer_planner.ros import conversions as conv
+from bite_transfer_planner.ros import markers, request
 from bite_transfer_planner.scene import PRESETS, Scene
 from geometry_msgs.msg import Point
 from visualization_msgs.msg import Marker
@@ -26,11 +28,11 @@ def scene():
 
 
 def problem(req, **kw):
-    return conv.request_to_problem(req, PARAMS, **kw)
+    return request.request_to_problem(req, PARAMS, **kw)
 
 
 def good_request(scene) -> PlanBite.Request:
-    return conv.request_from_scene(scene, method="ce", seed=3)
+    return request.request_from_scene(scene, method="ce", seed=3)
 
 
 def transform(axis, deg, t):
@@ -50,7 +52,7 @@ def test_pose_round_trip():
 @pytest.mark.parametrize("preset", PRESETS)
 def test_request_round_trip_keeps_the_scene(preset):
     scene = Scene.build("carrot", preset, mouth_width=0.05, mouth_height=0.04)
-    req = conv.request_from_scene(scene, method="comfort", seed=11, timeout=4.0)
+    req = request.request_from_scene(scene, method="comfort", seed=11, timeout=4.0)
     prob = problem(req)
     s = prob.scene
     assert (prob.method, prob.seed, prob.timeout, prob.start_q) == ("comfort", 11, 4.0, None)
@@ -179,6 +181,14 @@ def _bad_requests(scene):
     def empty_triangles(r):
         r.food.mesh.triangles = []
 
+    def scale_mesh(k):
+        def f(r):
+            r.food.mesh.vertices = [Point(x=p.x * k, y=p.y * k, z=p.z * k) for p in r.food.mesh.vertices]
+        return f
+
+    def huge_mesh(r):
+        r.food.mesh.vertices = list(r.food.mesh.vertices) + [Point(x=0.0, y=0.0, z=0.0)] * 30_000
+
     def start_names(names, pos):
         def f(r):
             r.start.name = names
@@ -216,13 +226,25 @@ def _bad_requests(scene):
         ("duplicate joint", start_names(arm + ["panda_joint1"], zeros + [0.0]), "start.name: joint 'panda_joint1'"),
         ("positions/names mismatch", start_names(arm, zeros[:5]), "start.position: 5 values for 7 names"),
         ("NaN joint", start_names(arm, [0.0, math.nan] + zeros[2:]), "start.position: panda_joint2"),
+        # physical bounds (validation.py)
+        ("food in millimetres", scale_mesh(1000.0), "food.mesh.vertices: bounding box"),
+        ("a grain of food", scale_mesh(0.01), "food.mesh.vertices: bounding box"),
+        ("huge mesh", huge_mesh, "food.mesh.vertices: 30034 vertices, expected 4 .. 20000"),
+        ("food far from the fork", lambda r: _set(r, "food.pose_on_fork.position.z", 0.5),
+         "food.pose_on_fork.position"),
+        ("mouth 3 m away", lambda r: _set(r, "mouth.pose.position.x", 3.0), "mouth.pose.position: 3."),
+        ("a 20 cm mouth", lambda r: _set(r, "mouth.width", 0.2), "mouth.width: 0.2 m is outside"),
+        ("a 0.1 mm mouth", lambda r: _set(r, "mouth.height", 0.0001), "mouth.height: 0.0001 m is outside"),
+        ("absurd weight", lambda r: _set(r, "weights.gamma_c", 1e9),
+         "weights.gamma_c: must be finite and in [0, 1000]"),
+        ("a day-long timeout", lambda r: _set(r, "timeout", 86400.0), "timeout: must be a finite number of seconds in"),
     ]
 
 
-@pytest.mark.parametrize("index", range(23))
+@pytest.mark.parametrize("index", range(32))
 def test_every_bad_field_is_named(scene, index):
     cases = _bad_requests(scene)
-    assert len(cases) == 23
+    assert len(cases) == 32
     label, mutate, text = cases[index]
     req = good_request(scene)
     mutate(req)
@@ -239,7 +261,7 @@ def test_empty_mesh_and_mouth_use_the_latest_or_are_invalid(scene):
     req.mouth = MouthState()
     with pytest.raises(ValueError, match=r"^food: .*no /food_geometry.*; mouth: .*no /mouth_state"):
         problem(req)
-    latest_food = conv.LatestFood.from_msg(conv.food_to_msg(scene.food, scene.T_fork_food))
+    latest_food = request.LatestFood.from_msg(conv.food_to_msg(scene.food, scene.T_fork_food))
     with pytest.raises(ValueError, match=r"^mouth: "):
         problem(req, latest_food=latest_food)
     t_bm = transform([0, 0, 1], 15.0, [0.55, 0.05, 0.45]) @ scene.T_base_mouth
@@ -254,7 +276,7 @@ def test_empty_mesh_and_mouth_use_the_latest_or_are_invalid(scene):
     broken = conv.food_to_msg(scene.food, scene.T_fork_food)
     broken.mesh.triangles = list(broken.mesh.triangles)[:-2]
     with pytest.raises(ValueError, match=r"^food \(latest /food_geometry\): food.mesh: mesh is not watertight"):
-        problem(req, latest_food=conv.LatestFood.from_msg(broken), latest_mouth=latest_mouth)
+        problem(req, latest_food=request.LatestFood.from_msg(broken), latest_mouth=latest_mouth)
 
 
 # ----------------------------------------------------------------------------- markers
@@ -273,12 +295,12 @@ def test_markers_show_path_goals_and_mouth(scene):
     poses = np.stack([transform([0, 1, 0], 0.0, [0.0, 0.0, z]) for z in (0.2, 0.1, -0.02)])
     plan = Plan("ce", poses, scene.base_forktip(poses), np.zeros((3, 7)), np.arange(3.0), 0.1, 0.9, 0.2, 0.3, 1.0)
     result = PlanResult(Status.SUCCESS, "", plan, [plan], {}, _GoalSet(poses, [True, False, True]))
-    markers = conv.plan_markers(scene, result).markers
-    assert markers[0].action == Marker.DELETEALL
-    by_ns = {m.ns: m for m in markers[1:]}
+    out = markers.plan_markers(scene, result).markers
+    assert out[0].action == Marker.DELETEALL
+    by_ns = {m.ns: m for m in out[1:]}
     assert {"food_path", "fork_path", "alternatives", "goal_medoids", "food_at_goal", "mouth", "mouth_opening",
             "mouth_axis"} <= set(by_ns)
-    assert all(m.header.frame_id == "base" for m in markers)
+    assert all(m.header.frame_id == "base" for m in out)
     path = by_ns["food_path"]
     assert path.type == Marker.LINE_STRIP and len(path.points) == 3
     end = np.array([path.points[-1].x, path.points[-1].y, path.points[-1].z])
@@ -295,7 +317,7 @@ def test_markers_show_path_goals_and_mouth(scene):
     tri = by_ns["food_at_goal"]
     assert tri.type == Marker.TRIANGLE_LIST and len(tri.points) == 3 * len(scene.food.faces)
     # A failed result still shows the mouth.
-    failed = conv.plan_markers(scene, PlanResult(Status.NO_FEASIBLE_GOALS, "none")).markers
+    failed = markers.plan_markers(scene, PlanResult(Status.NO_FEASIBLE_GOALS, "none")).markers
     assert {m.ns for m in failed[1:]} == {"mouth", "mouth_opening", "mouth_axis"}
 
 
@@ -304,55 +326,22 @@ def test_bite_plan_message_types():
                                             np.zeros(0), 0, 0, 0, 0, 0)), BitePlan)
 
 
-def test_fast_message_builders_equal_the_plain_ones():
-    from rclpy.serialization import deserialize_message, serialize_message
-
-    assert conv.FAST_MESSAGES  # the generated classes are the ones the fast path expects
-    rng = np.random.default_rng(4)
-    pos, quat = rng.normal(size=(20, 3)).tolist(), rng.normal(size=(20, 4)).tolist()
-    q, t = rng.normal(size=(20, 7)).tolist(), np.sort(rng.uniform(0, 30, 20)).tolist() + [2.9999999999]
-    fast, plain = conv._pose_msgs_fast(pos, quat), conv._pose_msgs_plain(pos, quat)
-    assert fast == plain
-    fast_t, plain_t = conv._traj_points_fast(q + [q[0]], t), conv._traj_points_plain(q + [q[0]], t)
-    assert fast_t == plain_t
-    plan = BitePlan(food_poses=fast)
-    plan.joint_trajectory.points = fast_t
-    assert deserialize_message(serialize_message(plan), BitePlan) == BitePlan(
-        food_poses=plain, joint_trajectory=plan.joint_trajectory.__class__(points=plain_t))
-
-
-def test_fast_bite_plan_shell_equals_the_plain_one():
-    from builtin_interfaces.msg import Time
-    from rclpy.serialization import deserialize_message, serialize_message
-
-    poses = conv._pose_msgs_plain([[0.1, 0.2, 0.3]] * 3, [[0.0, 0.0, 0.0, 1.0]] * 3)
-    points = conv._traj_points_plain([[0.1] * 7] * 2, [0.0, 1.5])
-    values = (0.04, 0.9, 0.31, 1.8, 0.07, 0.002, 0.45)
-    for stamp in (None, Time(sec=12, nanosec=345)):
-        fast = conv._bite_plan_fast("comfort", poses[:2], poses[2:], points, values, stamp)
-        plain = conv._bite_plan_plain("comfort", poses[:2], poses[2:], points, values, stamp)
-        assert fast == plain
-        assert deserialize_message(serialize_message(fast), BitePlan) == plain
-        assert fast.header.frame_id == fast.joint_trajectory.header.frame_id == "base"
-        assert list(fast.joint_trajectory.joint_names) == list(conv.ARM_JOINTS)
-
-
 def test_mouth_age_by_stamp_or_receipt():
     from builtin_interfaces.msg import Time
 
     now_ns = 1_000 * 10**9
     # Stamped: the stamp decides, whatever the receipt time.
-    age, basis = conv.message_age(Time(sec=998, nanosec=500_000_000), now_ns, received=50.0, now=50.0)
+    age, basis = request.message_age(Time(sec=998, nanosec=500_000_000), now_ns, received=50.0, now=50.0)
     assert age == pytest.approx(1.5) and basis == "header.stamp"
     # Unstamped: time since it was received.
-    age, basis = conv.message_age(Time(), now_ns, received=48.0, now=50.25)
+    age, basis = request.message_age(Time(), now_ns, received=48.0, now=50.25)
     assert age == pytest.approx(2.25) and "received" in basis
-    assert conv.mouth_age_error(Time(sec=999, nanosec=600_000_000), now_ns, 0.0, 0.0, 1.0) is None
-    stale = conv.mouth_age_error(Time(sec=997), now_ns, 0.0, 0.0, 1.0)
+    assert request.mouth_age_error(Time(sec=999, nanosec=600_000_000), now_ns, 0.0, 0.0, 1.0) is None
+    stale = request.mouth_age_error(Time(sec=997), now_ns, 0.0, 0.0, 1.0)
     assert stale.startswith("mouth (latest /mouth_state): 3.00 s old by its header.stamp")
     assert "mouth_max_age 1 s" in stale
-    future = conv.mouth_age_error(Time(sec=1_005), now_ns, 0.0, 0.0, 1.0)
+    future = request.mouth_age_error(Time(sec=1_005), now_ns, 0.0, 0.0, 1.0)
     assert "5.00 s in the future" in future
-    assert conv.mouth_age_error(Time(sec=1), now_ns, 0.0, 0.0, 0.0) is None  # 0 = no limit
-    assert conv.mouth_age_error(Time(), now_ns, 10.0, 12.5, 2.0).startswith(
+    assert request.mouth_age_error(Time(sec=1), now_ns, 0.0, 0.0, 0.0) is None  # 0 = no limit
+    assert request.mouth_age_error(Time(), now_ns, 10.0, 12.5, 2.0).startswith(
         "mouth (latest /mouth_state): 2.50 s old by its time since it was received")

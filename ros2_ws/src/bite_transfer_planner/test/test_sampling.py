@@ -8,7 +8,7 @@ import pytest
 import trimesh
 from bite_transfer_core.geometry.foods import make_food
 from bite_transfer_core.geometry.mouth import MouthModel
-from bite_transfer_core.transforms import validate_transforms
+from bite_transfer_core.transforms import Pose, validate_transforms
 from bite_transfer_planner.constraints import (
     exact_check,
     exact_check_batch,
@@ -209,13 +209,13 @@ def test_bad_inputs():
         sample_feasible_goals(MOUTH, carrot, skew, PARAMS, np.random.default_rng(0))
     with pytest.raises(ValueError, match="goal: expected shape"):
         validate_transforms(np.eye(3), "goal")
-    with pytest.raises(ValueError, match=r"pose_on_fork\.quaternion: not a unit quaternion"):
-        transform_from_pose([0, 0, 0.02], [0, 0, 0, 2.0], "pose_on_fork")
-    with pytest.raises(ValueError, match=r"pose_on_fork\.quaternion: contains NaN"):
-        transform_from_pose([0, 0, 0.02], [0, 0, np.nan, 1.0], "pose_on_fork")
-    with pytest.raises(ValueError, match=r"pose_on_fork\.position: contains NaN"):
-        transform_from_pose([np.nan, 0, 0.02], [0, 0, 0, 1.0], "pose_on_fork")
-    assert np.allclose(transform_from_pose([0, 0, 0.02], [0, 0, 0, 1.0]), _vertical_fork_food())
+    with pytest.raises(ValueError, match=r"quaternion: not a unit quaternion"):
+        Pose([0, 0, 0.02], [0, 0, 0, 2.0])
+    with pytest.raises(ValueError, match=r"quaternion: contains NaN"):
+        Pose([0, 0, 0.02], [0, 0, np.nan, 1.0])
+    with pytest.raises(ValueError, match=r"position: contains NaN"):
+        Pose([np.nan, 0, 0.02], [0, 0, 0, 1.0])
+    assert np.allclose(Pose([0, 0, 0.02], [0, 0, 0, 1.0]).matrix(), _vertical_fork_food())
     with pytest.raises(ValueError, match="cap_half_angle"):
         GoalDistribution(0.0, (0, 0, 0), (0, 0, 0))
     with pytest.raises(ValueError, match="offset_min/offset_max"):

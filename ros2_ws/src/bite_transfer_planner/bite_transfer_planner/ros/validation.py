@@ -8,7 +8,7 @@ The bounds are those of a bite-sized food held on a fork in front of a person's 
 =========================  ==========================================================
 field                      bound
 =========================  ==========================================================
-food.mesh.triangles        4 .. MAX_MESH_FACES faces; vertex indices inside the mesh
+food.mesh.triangles        4 .. MAX_MESH_FACES faces ("food.mesh.faces" in messages)
 food.mesh.vertices         4 .. MAX_MESH_VERTICES, finite; bounding box MIN..MAX_FOOD_EXTENT
 food.pose_on_fork          finite, unit quaternion, within MAX_FOOD_OFFSET of the tines
 mouth.width, mouth.height  MOUTH_WIDTH_RANGE, MOUTH_HEIGHT_RANGE (open mouth, m)
@@ -79,19 +79,17 @@ def check_pose(position, quaternion, field: str, max_distance: float) -> tuple[n
 
 
 def check_mesh_size(vertices: np.ndarray, faces: np.ndarray, field: str = "food.mesh") -> None:
-    """Counts, finiteness, indices and the bounding box of a food mesh (watertightness is checked
-    when the food model is built)."""
+    """Counts and bounding box of a food mesh [m]; NaNs, indices and watertightness are checked
+    when the food model is built (geometry.foods.validate_mesh)."""
     nv, nf = len(vertices), len(faces)
-    if nv == 0:
-        raise ValueError(f"{field}.vertices: empty mesh")
+    if nv == 0 or nf == 0:
+        raise ValueError(f"{field}: empty mesh ({nv} vertices, {nf} faces)")
     if nv < 4 or nv > MAX_MESH_VERTICES:
         raise ValueError(f"{field}.vertices: {nv} vertices, expected 4 .. {MAX_MESH_VERTICES}")
     if nf < 4 or nf > MAX_MESH_FACES:
-        raise ValueError(f"{field}.triangles: {nf} faces, expected 4 .. {MAX_MESH_FACES}")
+        raise ValueError(f"{field}.faces: {nf} faces, expected 4 .. {MAX_MESH_FACES}")
     if not np.all(np.isfinite(vertices)):
-        raise ValueError(f"{field}.vertices: contains NaN or infinite values")
-    if faces.min() < 0 or faces.max() >= nv:
-        raise ValueError(f"{field}.triangles: vertex index {int(faces.max())} outside the {nv} vertices")
+        return
     ext = vertices.max(axis=0) - vertices.min(axis=0)
     if ext.max() > MAX_FOOD_EXTENT:
         raise ValueError(f"{field}.vertices: bounding box {np.round(ext, 4).tolist()} m, a side exceeds "
