@@ -17,7 +17,7 @@ echo "== multi-bite, method ce: $out/bites_vertical_ce.{json,png}"
 bite-transfer plan --food carrot --preset vertical --method ce --seed 0 --bites \
   --json "$out/bites_vertical_ce.json" --png "$out/bites_vertical_ce.png"
 echo "== control loops (admittance filter, trajectory follower on the ce plan): $out/control_loops.png"
-python -m bite_transfer_control.render --out "$out/control_loops.png"
+python -m bite_transfer_control.render --plan "$out/plan_vertical_ce.json" --out "$out/control_loops.png"
 python - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]

@@ -105,21 +105,6 @@ def projection_check(mouth: MouthModel, food_vertices, food_edges, T_mouth_food,
     return (bad_v == 0) & (bad_c == 0)
 
 
-def projection_report(mouth: MouthModel, food_vertices, food_edges, T_mouth_food, attached=None,
-                      margin: float = 0.0) -> list[str]:
-    """Per-pose human-readable reasons ("ok" or the violation counts), length B."""
-    v, e = combine_bodies(food_vertices, food_edges, attached)
-    bad_v, bad_c = projection_counts(mouth, v, e, T_mouth_food, margin)
-    out = []
-    for nv, nc in zip(bad_v.tolist(), bad_c.tolist(), strict=True):
-        if nv == 0 and nc == 0:
-            out.append("ok")
-        else:
-            out.append(f"{nv} vertices inside the face/behind the cavity, "
-                       f"{nc} face-plane crossings outside the mouth ellipse")
-    return out
-
-
 # ----------------------------------------------------------------------------- exact check
 @lru_cache(maxsize=16)
 def _obstacle_object(mouth: MouthModel):
@@ -208,19 +193,3 @@ def exact_check_batch(mouth: MouthModel, vertices, faces, T_mouth_body) -> np.nd
     return ok
 
 
-def make_exact_sampling_check(food, attached_meshes=()):
-    """A ``check`` for :func:`sample_feasible_goals` that runs the exact 3D test instead of
-    the projection (slow; for validation).  food: FoodModel; attached_meshes: rigid bodies
-    in the food frame as [(verts (W,3), faces (F',3))].  The vertices/edges the sampler
-    passes are ignored; each body is checked with its own faces at T_mouth_food."""
-    bodies = [(food.vertices, food.faces)] + [(np.asarray(v, float), np.asarray(f, np.int64))
-                                              for v, f in attached_meshes]
-
-    def check(mouth, vertices, edges, T_mouth_food):
-        ok = None
-        for v, f in bodies:
-            r = exact_check_batch(mouth, v, f, T_mouth_food)
-            ok = r if ok is None else ok & r
-        return ok
-
-    return check

@@ -13,7 +13,7 @@ our choices and documented per field.  Units: m, rad, s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -96,12 +96,8 @@ class PlannerParams:
     min_remaining_fraction: float = 0.1  # stop multi-bite when V_left / V_0 below this
     max_bites: int = 5
 
-    extra: dict = field(default_factory=dict, compare=False)  # free-form, never used by the library
-
     def __post_init__(self):
         for f in fields(self):
-            if f.name == "extra":
-                continue
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
             for x in vals:

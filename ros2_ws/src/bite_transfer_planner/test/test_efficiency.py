@@ -5,15 +5,21 @@ import math
 import numpy as np
 import pytest
 import trimesh
-from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food
+from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food, to_manifold
 from bite_transfer_core.transforms import axis_angle_to_matrix
 from bite_transfer_planner.costs.efficiency import (
     bite,
     efficiency_cost,
     volume_outside,
-    volume_outside_manifold,
 )
 from bite_transfer_planner.goals.sampling import GoalDistribution
+
+
+def volume_outside_manifold(food_vertices, food_faces, T_mouth_food) -> float:
+    """Reference V_f for one pose (4,4) with manifold3d's trim_by_plane."""
+    t = np.asarray(T_mouth_food, dtype=float)
+    man = to_manifold(food_vertices, food_faces).transform(t[:3, :4])
+    return float(man.trim_by_plane((0.0, 0.0, 1.0), 0.0).volume())
 
 
 def _pose(r=None, p=(0.0, 0.0, 0.0)):

@@ -10,19 +10,52 @@ from bite_transfer_core.geometry.foods import make_food
 from bite_transfer_core.geometry.mouth import MouthModel
 from bite_transfer_core.transforms import Pose, validate_transforms
 from bite_transfer_planner.constraints import (
+    combine_bodies,
     exact_check,
     exact_check_batch,
     fork_poses,
-    make_exact_sampling_check,
     projection_check,
     projection_counts,
-    projection_report,
 )
 from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
 from bite_transfer_planner.params import PlannerParams
 
 PARAMS = PlannerParams()
 MOUTH = MouthModel.from_params(PARAMS)
+
+
+
+def projection_report(mouth, food_vertices, food_edges, T_mouth_food, attached=None,
+                      margin: float = 0.0) -> list[str]:
+    """Test helper: per-pose human-readable reasons ("ok" or the violation counts), length B."""
+    v, e = combine_bodies(food_vertices, food_edges, attached)
+    bad_v, bad_c = projection_counts(mouth, v, e, T_mouth_food, margin)
+    out = []
+    for nv, nc in zip(bad_v.tolist(), bad_c.tolist(), strict=True):
+        if nv == 0 and nc == 0:
+            out.append("ok")
+        else:
+            out.append(f"{nv} vertices inside the face/behind the cavity, "
+                       f"{nc} face-plane crossings outside the mouth ellipse")
+    return out
+
+
+def make_exact_sampling_check(food, attached_meshes=()):
+    """Test helper: a ``check`` for :func:`sample_feasible_goals` that runs the exact 3D test instead of
+    the projection (slow; for validation).  food: FoodModel; attached_meshes: rigid bodies
+    in the food frame as [(verts (W,3), faces (F',3))].  The vertices/edges the sampler
+    passes are ignored; each body is checked with its own faces at T_mouth_food."""
+    bodies = [(food.vertices, food.faces)] + [(np.asarray(v, float), np.asarray(f, np.int64))
+                                              for v, f in attached_meshes]
+
+    def check(mouth, vertices, edges, T_mouth_food):
+        ok = None
+        for v, f in bodies:
+            r = exact_check_batch(mouth, v, f, T_mouth_food)
+            ok = r if ok is None else ok & r
+        return ok
+
+    return check
 
 
 def _pose(r=None, p=(0.0, 0.0, 0.0)):

@@ -76,10 +76,9 @@ def _fork_mesh_cached() -> trimesh.Trimesh:
     parts.append(_box((NECK_WIDTH, NECK_THICKNESS, NECK_LENGTH), (0.0, 0.0, z - NECK_LENGTH / 2)))
     z -= NECK_LENGTH - 0.001
     parts.append(_box((HANDLE_WIDTH, HANDLE_THICKNESS, HANDLE_LENGTH), (0.0, 0.0, z - HANDLE_LENGTH / 2)))
-    try:
-        mesh = trimesh.boolean.union(parts, engine="manifold")
-    except Exception:  # no boolean backend: closed, overlapping parts are fine for ray casts
-        mesh = trimesh.util.concatenate(parts)
+    mesh = trimesh.boolean.union(parts, engine="manifold")  # manifold3d is a pinned dependency
+    if not mesh.is_watertight:
+        raise RuntimeError("fork mesh: the boolean union of the fork's parts is not watertight")
     mesh.metadata["name"] = "fork"
     return mesh
 
@@ -87,8 +86,7 @@ def _fork_mesh_cached() -> trimesh.Trimesh:
 def fork_mesh() -> trimesh.Trimesh:
     """The fork (handle + neck + bridge + 4 tines) in the fork_tip frame.
 
-    Watertight when trimesh's manifold boolean backend is available (it is in this venv),
-    otherwise a concatenation of closed boxes.  Bounds: z in [-FORK_LENGTH, 0].
+    Watertight (the union of the parts by manifold3d).  Bounds: z in [-FORK_LENGTH, 0].
     A fresh copy each call (the cached original is never handed out).
     """
     return _fork_mesh_cached().copy()

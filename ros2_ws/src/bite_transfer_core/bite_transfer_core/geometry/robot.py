@@ -14,10 +14,9 @@ mouth (fork +z within 45 deg of base +x, tips at the mouth) are reachable there 
 need the wrist near its limits (q4 ~ -2.8, q5 ~ +/-2.9 or q6 ~ 2.7-3.7); moving the mouth to
 0.55-0.80 m or 0.40-0.60 m height did not change that, so the mouth stays at (0.60, 0, 0.50).
 
-Timings on the 2-core dev machine (bench_comfort.py): ``fk`` 0.03 ms, ``fk_links`` 0.05 ms,
-``ik`` median 0.5 ms seeded near the answer, 0.8 ms from ``home`` (reachable poses; a few
-pybullet solves + FK verification), ~30 ms for unreachable poses inside the reach bound
-(every restart is tried before success=False), ~0.03 ms beyond it.
+``ik`` verifies every pybullet solution by FK and restarts from other seeds before it gives up,
+so an unreachable pose inside the reach bound is the slow case; poses beyond the reach bound are
+refused at once (timings: ``python -m bite_transfer_planner.bench.comfort``).
 
 Not thread-safe: FK and IK set the joint state of the client's robot.
 """
@@ -130,10 +129,10 @@ class PandaFork:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def __del__(self):  # pragma: no cover - best effort
+    def __del__(self):  # pragma: no cover - best effort at garbage collection
         try:
             self.close()
-        except Exception:
+        except (AttributeError, TypeError, p.error):  # half-built object or interpreter shutdown
             pass
 
     # --- kinematics ---------------------------------------------------------------------

@@ -30,8 +30,8 @@ so during each cast the URDF robot (whose convex hulls would otherwise be ray-te
 parked far away and put back right after.  The copies are static: do not stepSimulation a
 client that holds an evaluator.
 
-Timing (bench_comfort.py, 2-core dev machine): median 0.58 ms (p95 0.66 ms) per 16x16 evaluation
-with the robot moving, 0.44 ms when only the food moves (the link poses are cached per q).
+The link poses are cached per q, so an evaluation where only the food moves skips the FK
+(per-call timings: ``python -m bite_transfer_planner.bench.comfort``).
 """
 
 from __future__ import annotations
@@ -197,8 +197,8 @@ class ComfortEvaluator:
 
     def _cast(self) -> tuple[np.ndarray, np.ndarray]:
         # pybullet applies the ray's collisionFilterMask only after the narrow phase, so the URDF
-        # robot's convex hulls in the ray volume would cost ~3 ms per cast: park it far away for
-        # the cast (8 us) and put it back, so FK/IK and other users always see it at its pose.
+        # robot's convex hulls in the ray volume would be tested on every cast: park it far away
+        # for the cast and put it back, so FK/IK and other users always see it at its pose.
         cid, body = self.client, self.robot.body
         p.resetBasePositionAndOrientation(body, _PARK, (0.0, 0.0, 0.0, 1.0), physicsClientId=cid)
         try:

@@ -118,8 +118,3 @@ def bite(food: FoodModel, T_mouth_food, return_transform: bool = False, min_volu
     return (new, new.T_source_food) if return_transform else new
 
 
-def volume_outside_manifold(food_vertices, food_faces, T_mouth_food) -> float:
-    """Reference V_f for one pose (4,4) with manifold3d's trim_by_plane (for tests)."""
-    t = np.asarray(T_mouth_food, dtype=float)
-    man = to_manifold(food_vertices, food_faces).transform(t[:3, :4])
-    return float(man.trim_by_plane((0.0, 0.0, 1.0), 0.0).volume())

@@ -68,7 +68,7 @@ def cluster_representatives(scene: Scene, samples: np.ndarray, clusters: Cluster
 
     Our refinement of Appendix A's medoid goals for methods that weigh efficiency: the members
     of a cluster are close in the pose metric (similar comfort), so the cheapest-to-evaluate
-    term picks among them — one vectorised J_E over all N samples (about 2 ms). The result is
+    term picks among them — one vectorised J_E over all N samples. The result is
     still a member of the sampled, projection-checked set, and passes the same exact check."""
     eff = efficiency_cost(scene.food, samples, scene.params.efficiency_root)
     out = clusters.medoid_indices.copy()

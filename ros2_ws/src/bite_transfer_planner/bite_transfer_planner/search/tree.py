@@ -27,7 +27,14 @@ import math
 import time
 
 import numpy as np
-from bite_transfer_core.transforms import interpolate_poses, make_transform, matrix_to_quat, quat_slerp, quat_to_matrix
+from bite_transfer_core.transforms import (
+    interpolate_poses,
+    make_transform,
+    matrix_to_quat,
+    quat_angle,
+    quat_slerp,
+    quat_to_matrix,
+)
 
 from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.model import CostModel
@@ -64,8 +71,7 @@ class Tree:
     def distances(self, t: np.ndarray, w: float) -> np.ndarray:
         """Pose-metric distance (N,) of every node to pose t (4, 4)."""
         dp = np.linalg.norm(self.pos[:self.n] - t[:3, 3], axis=1)
-        dot = np.abs(self.quat[:self.n] @ matrix_to_quat(t[:3, :3]))
-        return dp + w * 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+        return dp + w * quat_angle(self.quat[:self.n], matrix_to_quat(t[:3, :3]))
 
     def path_to_root(self, i: int) -> list[int]:
         out = []
