@@ -28,7 +28,9 @@ RUN python3 -m pip install --break-system-packages --no-cache-dir \
       psutil==7.2.2 \
       pytest==9.2.0 \
       pytest-timeout==2.4.0 \
-      ruff==0.17.7
+      ruff==0.17.7 \
+      import-linter==2.16 \
+      grimp==3.21
 
 WORKDIR /ws
 COPY ros2_ws/src /ws/src

@@ -41,6 +41,13 @@ def test_run_unknown_package_or_node_lists_known_ones():
     assert "bite_transfer_perception static_mouth" in out.stderr
 
 
+def test_benchmarks_run_as_package_executables():
+    for bench in ("bench_sampling", "bench_comfort", "bench_plan", "bench_service"):
+        out = run_cli("run", "bite_transfer_planner", bench, "--help")
+        assert out.returncode == 0, out.stderr
+        assert "usage:" in out.stdout, out.stdout
+
+
 def test_run_starts_a_node_with_ros_args():
     argv = [CLI, "run", "bite_transfer_perception", "static_mouth", "--ros-args",
             "-p", "width:=0.05", "-p", "rate:=20.0", "-r", "__node:=mouth_fixture"]

@@ -1,4 +1,5 @@
-"""The workspace layout of ARCHITECTURE.md: four packages, each complete and installable."""
+"""The workspace layout of ARCHITECTURE.md: the interface package and five ament_python packages,
+each complete and installable."""
 
 import configparser
 import os
@@ -9,7 +10,10 @@ from catkin_pkg.package import parse_package
 from rosproc import ROOT
 
 SRC = os.path.join(ROOT, "ros2_ws", "src")
-PY_PACKAGES = ["bite_transfer_planner", "bite_transfer_perception", "bite_transfer_control"]
+PY_PACKAGES = ["bite_transfer_core", "bite_transfer_planner", "bite_transfer_perception", "bite_transfer_control",
+               "bite_transfer_bringup"]
+# Packages with nodes, whose parameters are installed from config/*.yaml.
+CONFIG_PACKAGES = ["bite_transfer_planner", "bite_transfer_perception", "bite_transfer_control"]
 
 
 def test_top_level_files():
@@ -43,10 +47,11 @@ def test_python_package_layout(name):
     assert cfg["install"]["install_scripts"] == f"$base/lib/{name}"
     for sub in ("resource/" + name, "setup.py", name + "/__init__.py"):
         assert os.path.isfile(os.path.join(root, sub)), sub
-    for sub in ("config", "test"):
-        assert os.path.isdir(os.path.join(root, sub)), sub
+    assert os.path.isdir(os.path.join(root, "test"))
     # Installed into the colcon workspace and registered in the ament index.
     share = get_package_share_directory(name)
     assert os.path.isfile(os.path.join(share, "package.xml"))
-    assert sorted(os.listdir(os.path.join(share, "config"))) == sorted(
-        f for f in os.listdir(os.path.join(root, "config")) if f.endswith(".yaml"))
+    if name in CONFIG_PACKAGES:
+        assert os.path.isdir(os.path.join(root, "config"))
+        assert sorted(os.listdir(os.path.join(share, "config"))) == sorted(
+            f for f in os.listdir(os.path.join(root, "config")) if f.endswith(".yaml"))

@@ -7,8 +7,12 @@
   <maintainer email="maintainers@bite-transfer.dev">Bite Transfer Maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
+  <!-- Every dependency its code imports, as rosdep keys (tests/test_package_deps.py checks it).
+       The ROS packages are for the nodes (ARCHITECTURE.md node graph). Control never depends
+       on the planner (import-linter contract); its tests may. -->
+  <exec_depend>bite_transfer_core</exec_depend>
   <exec_depend>bite_transfer_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -17,8 +21,9 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>bite_transfer_planner</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
+  <test_depend>bite_transfer_planner</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -7,8 +7,12 @@
   <maintainer email="maintainers@bite-transfer.dev">Bite Transfer Maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every dependency its code imports, as rosdep keys (tests/test_package_deps.py checks it).
+       ROS only in bite_transfer_core/ros/ (pyproject.toml's import-linter contracts). -->
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
+  <!-- pip-only libraries (rosdep pip keys) -->
   <exec_depend>python3-trimesh-pip</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>python3-manifold3d-pip</exec_depend>

@@ -7,8 +7,12 @@
   <maintainer email="maintainers@bite-transfer.dev">Bite Transfer Maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
+  <!-- Every dependency its code imports, as rosdep keys (tests/test_package_deps.py checks it).
+       ROS only in nodes/ and ros/ (pyproject.toml's import-linter contracts). -->
+  <exec_depend>bite_transfer_core</exec_depend>
   <exec_depend>bite_transfer_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

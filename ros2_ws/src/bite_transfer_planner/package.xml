@@ -7,16 +7,33 @@
   <maintainer email="maintainers@bite-transfer.dev">Bite Transfer Maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
+  <!-- Every dependency its code imports, as rosdep keys (tests/test_package_deps.py checks it).
+       ROS only in nodes/, ros/ and cli/ (pyproject.toml's import-linter contracts). -->
+  <exec_depend>bite_transfer_core</exec_depend>
   <exec_depend>bite_transfer_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>shape_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip-only libraries (rosdep pip keys) -->
+  <exec_depend>python3-trimesh-pip</exec_depend>
+  <exec_depend>python3-pybullet-pip</exec_depend>
+  <exec_depend>python3-fcl-pip</exec_depend>
+  <exec_depend>python3-kmedoids-pip</exec_depend>
+  <exec_depend>python3-torch-pip</exec_depend>
 
+  <test_depend>builtin_interfaces</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -23,6 +23,18 @@ setup(
     entry_points={
         "console_scripts": [
             "planner = bite_transfer_planner.nodes.planner_node:main",
+            # benchmarks (print figures): bite-transfer run bite_transfer_planner bench_plan
+            "bench_sampling = bite_transfer_planner.bench.sampling:main",
+            "bench_comfort = bite_transfer_planner.bench.comfort:main",
+            "bench_plan = bite_transfer_planner.bench.plan:main",
+            "bench_service = bite_transfer_planner.ros.bench_service:main",
+        ],
+        # verbs of the bite-transfer command (bite_transfer_bringup discovers them)
+        "bite_transfer.verbs": [
+            "sample = bite_transfer_planner.cli.sample:SampleVerb",
+            "plan = bite_transfer_planner.cli.plan:PlanVerb",
+            "evaluate = bite_transfer_planner.cli.evaluate:EvaluateVerb",
+            "constraints = bite_transfer_planner.cli.constraints:ConstraintsVerb",
         ],
     },
 )

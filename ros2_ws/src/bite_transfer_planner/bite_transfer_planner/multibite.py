@@ -73,7 +73,7 @@ def plan_bites(planner: BitePlanner, scene: Scene, method: str = "ce", weights: 
         vol = float(food.volume)
         if result.status != Status.SUCCESS:
             out.bites.append(BiteRecord(k, result, food, t_ff, None, None, vol, vol))
-            out.reason = f"bite {k + 1}: {result.status}: {result.message}"
+            out.reason = f"bite {k + 1}: {result.status.name}: {result.message}"
             return out
         left, t_new = bite(food, result.plan.food_poses[-1], return_transform=True)
         after = float(left.volume) if left is not None else 0.0

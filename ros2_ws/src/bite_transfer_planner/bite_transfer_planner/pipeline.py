@@ -53,6 +53,12 @@ class Status(enum.IntEnum):
     TIMEOUT = 4
     BUSY = 5
 
+    def __str__(self) -> str:  # the name in messages and logs, not the number
+        return self.name
+
+    def __format__(self, spec: str) -> str:
+        return format(self.name, spec)
+
 
 @dataclass
 class Plan:

@@ -1,4 +1,4 @@
-"""Tests for learned.py: the Learned Constraints goal check (paper Section III-B, Appendix A)."""
+"""Tests for goals/learned.py: the Learned Constraints goal check (paper Section III-B, Appendix A)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Scene renders of plans (render.py): real plans to PNG, degenerate plans, multi-bite rows."""
+"""Scene renders of plans (viz/plan_png.py): real plans to PNG, degenerate plans, multi-bite rows."""
 
 import dataclasses
 import time

@@ -134,6 +134,7 @@ def test_status_enum_equals_the_planbite_constants():
     assert sorted(names) == sorted(s.name for s in Status)
     for status in Status:
         assert int(status) == getattr(PlanBite.Response, status.name)
+    assert f"{Status.TIMEOUT}: why" == "TIMEOUT: why" and str(Status.BUSY) == "BUSY"  # names in messages
 
 
 def test_defaults_of_empty_fields(scene):

@@ -20,7 +20,6 @@ from bite_transfer_core.transforms import axis_angle_to_matrix
 
 from bite_transfer_planner.costs.comfort import ComfortEvaluator
 from bite_transfer_planner.params import PlannerParams
-from bite_transfer_planner.viz.comfort_png import heatmap_png
 
 
 def carrot_mesh() -> trimesh.Trimesh:
@@ -128,6 +127,11 @@ def main(argv=None) -> None:
             ts.append(time.perf_counter() - t0)
         print(f"ik (unreachable, all restarts): {_stats(ts)}, success {r.success}")
         if args.png:
+            import matplotlib
+
+            matplotlib.use("Agg")  # a file, no display
+            from bite_transfer_planner.viz.comfort_png import heatmap_png
+
             heatmap_png(args.png, params, hits=pts, title="carrot at the mouth: comfort ray hits")
             print(f"wrote {args.png}")
         ev.remove()

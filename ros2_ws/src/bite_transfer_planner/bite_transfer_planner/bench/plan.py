@@ -8,7 +8,7 @@ End-to-end: sample N=150, cluster K=15, h-BiRRT to all reachable goals, pick; me
 planner node runs). Reports median / p95 and the share of each stage.
 Memory: peak resident set of one ``bite-transfer plan`` process (getrusage of the child).
 Success: random carrot presets and sizes; a trial succeeds when a plan comes back, and every
-returned path (plan and alternatives) is re-checked with hbirrt.verify_plan (python-fcl at
+returned path (plan and alternatives) is re-checked with search/verify.verify_plan (python-fcl at
 every waypoint and along every edge).
 """
 
@@ -24,7 +24,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from bite_transfer_planner.pipeline import BitePlanner
+from bite_transfer_planner.pipeline import BitePlanner, Status
 from bite_transfer_planner.scene import PRESETS, Scene
 from bite_transfer_planner.search.verify import verify_plan
 
@@ -40,7 +40,7 @@ def bench_end_to_end(seeds: int, method: str) -> None:
             t0 = time.perf_counter()
             r = planner.plan(scene, method, seed=seed)
             times.append(time.perf_counter() - t0)
-            failures += r.status != "SUCCESS"
+            failures += r.status != Status.SUCCESS
             for k in stages:
                 stages[k].append(r.timings.get(k, 0.0))
             scene.close()
@@ -74,7 +74,7 @@ def bench_success(trials: int, method: str) -> None:
             scale = (scale[0], scale[0], scale[2])  # round carrots: same x and y scale
             scene = Scene.build("carrot", preset, scale=scale)
             r = planner.plan(scene, method, seed=i)
-            if r.status == "SUCCESS":
+            if r.status == Status.SUCCESS:
                 ok += 1
                 for p in [r.plan] + r.alternatives:
                     good, why = verify_plan(scene, p)
@@ -83,7 +83,7 @@ def bench_success(trials: int, method: str) -> None:
                     if not good:
                         reasons[why] = reasons.get(why, 0) + 1
             else:
-                reasons[r.status] = reasons.get(r.status, 0) + 1
+                reasons[r.status.name] = reasons.get(r.status.name, 0) + 1
             scene.close()
     print(f"success: {ok}/{trials} random carrot trials planned ({ok / trials:.1%}); "
           f"{valid}/{paths} returned paths pass the exact check at every waypoint and edge")

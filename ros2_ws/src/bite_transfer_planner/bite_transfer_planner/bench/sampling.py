@@ -18,14 +18,10 @@ import numpy as np
 from bite_transfer_core.geometry.foods import make_food
 from bite_transfer_core.geometry.mouth import MouthModel
 
+from bite_transfer_planner.constraints import exact_check_batch, projection_check
 from bite_transfer_planner.costs.efficiency import efficiency_cost
 from bite_transfer_planner.goals.clustering import cluster_goals
-from bite_transfer_planner.goals.sampling import (
-    GoalDistribution,
-    exact_check_batch,
-    projection_check,
-    sample_feasible_goals,
-)
+from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.scene import PRESETS, Scene
 

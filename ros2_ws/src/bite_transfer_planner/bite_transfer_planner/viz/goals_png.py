@@ -1,4 +1,5 @@
-"""PNG renders of planner results (matplotlib, Agg backend; no display needed).
+"""PNG renders of planner results (matplotlib; files only: the program picks the backend, the
+CLI Agg, so no display is needed).
 
 ``render_goals``: the ``bite-transfer sample`` picture. Front view of the face plane (as the
 robot sees the person) with the Eq. 12 comfort field at a reference depth, the mouth
@@ -8,17 +9,13 @@ plane, the tube) with the same silhouettes; and the medoids' comfort vs efficien
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from bite_transfer_core.transforms import transform_points
+from matplotlib.collections import PolyCollection
+from matplotlib.patches import Ellipse, Rectangle
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from bite_transfer_core.transforms import transform_points  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
-from matplotlib.patches import Ellipse, Rectangle  # noqa: E402
-
-from bite_transfer_planner.costs.comfort import spatial_cost  # noqa: E402
+from bite_transfer_planner.costs.comfort import spatial_cost
 
 
 def _silhouette(ax, vertices, faces, T, dims, color, alpha=0.35):

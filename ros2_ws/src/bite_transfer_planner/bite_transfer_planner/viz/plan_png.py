@@ -1,4 +1,5 @@
-"""Scene renders of a planned bite transfer (matplotlib, Agg backend; no display needed).
+"""Scene renders of a planned bite transfer (matplotlib; files only: the program picks the
+backend, the CLI Agg, so no display is needed).
 
 ``render_plan``: one PNG with three panels of a plan in the robot base frame [m]
 (ARCHITECTURE.md "Frames and units"; the person faces the robot along base +x):
@@ -23,21 +24,17 @@ The person is decoration: only the mouth (face plane and tube) is part of the pl
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import trimesh
+from bite_transfer_core.transforms import transform_points
+from matplotlib.collections import PolyCollection
+from matplotlib.colors import to_rgb
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from scipy.spatial import ConvexHull, QhullError
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import trimesh  # noqa: E402
-from bite_transfer_core.transforms import transform_points  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
-from matplotlib.colors import to_rgb  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-from scipy.spatial import ConvexHull, QhullError  # noqa: E402
-
-from bite_transfer_planner.costs.comfort import spatial_cost  # noqa: E402
+from bite_transfer_planner.costs.comfort import spatial_cost
 
 # view name -> (horizontal axis, vertical axis, direction toward the viewer), base frame
 VIEWS = {

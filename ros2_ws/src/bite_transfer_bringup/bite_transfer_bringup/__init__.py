@@ -1,0 +1,1 @@
+"""Whole-graph tooling of the bite-transfer stack: the ``bite-transfer`` command."""

@@ -1,0 +1,1 @@
+"""``bite-transfer``: the command and its verb discovery (main.py)."""

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>bite_transfer_bringup</name>
+  <version>0.1.0</version>
+  <description>Whole-graph tooling of the bite-transfer stack: the bite-transfer command (run, nodes; other packages contribute verbs through the bite_transfer.verbs entry-point group, as ros2cli does).</description>
+  <maintainer email="maintainers@bite-transfer.dev">Bite Transfer Maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- The packages whose nodes and verbs the command starts (found at run time, not imported). -->
+  <exec_depend>bite_transfer_planner</exec_depend>
+  <exec_depend>bite_transfer_perception</exec_depend>
+  <exec_depend>bite_transfer_control</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
