@@ -14,6 +14,7 @@ WS_SOURCES := $(shell find $(WS)/src -name package.xml -o -name setup.py -o -nam
                 -o -path '*/config/*.yaml' 2>/dev/null)
 PYTEST_DIRS := $(wildcard $(WS)/src/*/test) $(ROOT)/tests
 DEMO_OUT ?= $(ROOT)/demo_out
+BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
 .PHONY: setup apt venv build test lint pytest demo bench clean
 
@@ -56,21 +57,25 @@ build: setup
 
 lint: setup
 	$(ENV) && ruff check $(ROOT)
+	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
 	$(ENV) && python -m pytest $(PYTEST_DIRS)
 
 test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
+	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
+	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 	@echo "== pytest ==" && $(ENV) && python -m pytest $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)
 
 bench: setup
-	$(ENV) && python -m bite_transfer_planner.bench_sampling && python -m bite_transfer_planner.bench_comfort \
-	  && python -m bite_transfer_planner.bench_plan && python -m bite_transfer_planner.bench_service --reference \
-	  && python -m bite_transfer_control.bench_control
+	$(ENV) && python -m bite_transfer_planner.bench.sampling && python -m bite_transfer_planner.bench.comfort \
+	  && python -m bite_transfer_planner.bench.plan && python -m bite_transfer_planner.ros.bench_service --reference \
+	  && bite-transfer plan --food carrot --preset vertical --method ce --seed 0 --json $(BENCH_PLAN) \
+	  && python -m bite_transfer_control.bench_control --plan $(BENCH_PLAN)
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 from bite_transfer_planner.goals import learned
+from bite_transfer_planner.goals.representatives import find_goals
 from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.scene import Scene
@@ -78,10 +79,10 @@ def test_learned_check_signature_and_sampling(model):
     assert learned.LearnedCheck().bind(scene)(scene.mouth, None, None, goals[:3]).shape == (3,)
 
 
-def test_find_goals_learned_filters_false_positives(model):
+def test_learned_sampling_filters_false_positives(model):
     scene = Scene.build("strawberry", "horizontal", params=PlannerParams(n_samples=60, n_clusters=6))
     try:
-        gs = learned.find_goals_learned(scene, seed=0, model=model)
+        gs = find_goals(scene, seed=0, check=learned.make_learned_check(scene, model=model))
         assert gs.sampling.n_goals == 60
         assert len(gs.checks) == 6
         for g in gs.goals:

@@ -14,8 +14,9 @@ that predicts the label from
 standardised with means/stds stored with the weights.  The labels are imbalanced (~1-5 %
 positives), so the BCE loss weights the positive class by n_neg / n_pos (the paper's
 "label shift" weighting).  The learned sampler may accept infeasible goals; as in the paper,
-an extra exact check of the cluster centres removes them (:func:`find_goals_learned`: the
-ground-truth label, then the existing fcl/IK check of ``goals.find_goals``).
+an extra exact check of the cluster centres removes them (the pipeline passes
+``make_learned_check(...)`` to ``representatives.find_goals``, which applies the ground-truth
+label to the centres, then the fcl/IK check).
 
 Units: m, rad, s.  Command line (cli/constraints.py)::
 
@@ -39,7 +40,7 @@ from bite_transfer_core.geometry.mouth import MouthModel
 from bite_transfer_core.transforms import axis_angle_to_matrix, validate_transforms
 from torch import nn
 
-from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
+from bite_transfer_planner.goals.sampling import GoalDistribution
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.scene import PRESETS, Scene
 
@@ -440,26 +441,6 @@ def make_learned_check(scene: Scene, threshold: float = 0.5, model_path=None,
                        model: ConstraintModel | None = None) -> LearnedCheck:
     """The learned ``check`` for ``scene`` (see :class:`LearnedCheck`)."""
     return LearnedCheck(model_path, scene=scene, threshold=threshold, model=model)
-
-
-def sample_goals_learned(scene: Scene, rng: np.random.Generator, threshold: float = 0.5,
-                         model_path=None, model: ConstraintModel | None = None, distribution=None):
-    """Algorithm 1 with the learned check instead of the projection (SamplingResult)."""
-    check = make_learned_check(scene, threshold, model_path, model)
-    return sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, scene.params, rng,
-                                 check=check, distribution=distribution)
-
-
-def find_goals_learned(scene: Scene, seed: int = 0, threshold: float = 0.5, model_path=None,
-                       model: ConstraintModel | None = None, **kwargs):
-    """goals.find_goals with Learned Constraints sampling (paper Appendix A): the learned check
-    filters the D_g batches, and the cluster centres get the extra exact check (goals.find_goals
-    applies the ground-truth label to them first when the sampling check is not the scene's,
-    then IK and fcl).  ``kwargs`` go to find_goals (comfort, q_seed, distribution,
-    prefer_efficient)."""
-    from bite_transfer_planner.goals.representatives import find_goals
-
-    return find_goals(scene, seed, check=make_learned_check(scene, threshold, model_path, model), **kwargs)
 
 
 if __name__ == "__main__":
