@@ -24,7 +24,9 @@ from bite_transfer_core.transforms import Pose, axis_angle_to_matrix, make_trans
 from bite_transfer_msgs.msg import BitePlan, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
 from bite_transfer_planner.constraints import exact_check
+from bite_transfer_planner.pipeline import Status
 from bite_transfer_planner.ros import conversions as conv
+from bite_transfer_planner.ros.request import request_from_scene
 from bite_transfer_planner.scene import PRESETS, Scene
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -91,8 +93,8 @@ def turn(axis, deg, t=(0.0, 0.0, 0.0)):
 @pytest.mark.parametrize("preset", PRESETS)
 def test_carrot_presets_succeed_and_end_feasible(node, plan_client, preset):
     scene = Scene.build("carrot", preset)
-    resp = call(node, plan_client, conv.request_from_scene(scene, seed=1))
-    assert resp.status == PlanBite.Response.SUCCESS, resp.message
+    resp = call(node, plan_client, request_from_scene(scene, seed=1))
+    assert Status(resp.status) is Status.SUCCESS, resp.message
     plan = resp.plan
     assert plan.method == "ce" and plan.header.frame_id == "base"
     n = len(plan.food_poses)
@@ -152,28 +154,28 @@ def _bad_cases():
 def test_bad_requests_are_invalid_and_the_next_valid_one_succeeds(node, plan_client, planner):
     scene = Scene.build("carrot", "vertical")
     for field, mutate in _bad_cases():
-        req = conv.request_from_scene(scene, method="distance")
+        req = request_from_scene(scene, method="distance")
         mutate(req)
         t0 = time.monotonic()
         resp = call(node, plan_client, req)
-        assert resp.status == PlanBite.Response.INVALID_REQUEST, (field, resp.message)
+        assert Status(resp.status) is Status.INVALID_REQUEST, (field, resp.message)
         assert resp.message.startswith(field), (field, resp.message)
         assert time.monotonic() - t0 < 2.0
-        ok = call(node, plan_client, conv.request_from_scene(scene, method="distance"))
-        assert ok.status == PlanBite.Response.SUCCESS, (field, ok.message)
+        ok = call(node, plan_client, request_from_scene(scene, method="distance"))
+        assert Status(ok.status) is Status.SUCCESS, (field, ok.message)
     assert planner.poll() is None
 
 
 def test_budget_exhausted_is_timeout(node, plan_client):
-    resp = call(node, plan_client, conv.request_from_scene(Scene.build(), timeout=1e-3))
-    assert resp.status == PlanBite.Response.TIMEOUT, resp.message
+    resp = call(node, plan_client, request_from_scene(Scene.build(), timeout=1e-3))
+    assert Status(resp.status) is Status.TIMEOUT, resp.message
 
 
 def test_ten_clients_at_once_get_success_or_busy(node, plan_client, planner):
     scene = Scene.build("carrot", "horizontal")
     clients = [wait_for(node, node.create_client(PlanBite, "/plan_bite"), planner) for _ in range(10)]
     t0 = time.monotonic()
-    futures = [c.call_async(conv.request_from_scene(scene, seed=i)) for i, c in enumerate(clients)]
+    futures = [c.call_async(request_from_scene(scene, seed=i)) for i, c in enumerate(clients)]
     answered = {}
     deadline = t0 + CALL_TIMEOUT
     while len(answered) < len(futures) and time.monotonic() < deadline:
@@ -182,17 +184,17 @@ def test_ten_clients_at_once_get_success_or_busy(node, plan_client, planner):
             if f.done() and i not in answered:
                 answered[i] = (f.result(), time.monotonic() - t0)
     assert len(answered) == 10, f"{10 - len(answered)} calls got no answer within {CALL_TIMEOUT} s"
-    statuses = [r.status for r, _ in answered.values()]
-    assert set(statuses) <= {PlanBite.Response.SUCCESS, PlanBite.Response.BUSY}, \
+    statuses = [Status(r.status) for r, _ in answered.values()]
+    assert set(statuses) <= {Status.SUCCESS, Status.BUSY}, \
         [(conv.status_name(r.status), r.message) for r, _ in answered.values()]
-    assert PlanBite.Response.SUCCESS in statuses
-    busy = [(r, dt) for r, dt in answered.values() if r.status == PlanBite.Response.BUSY]
+    assert Status.SUCCESS in statuses
+    busy = [(r, dt) for r, dt in answered.values() if Status(r.status) is Status.BUSY]
     assert all("busy" in r.message for r, _ in busy)
     assert all(dt < 2.0 for _, dt in busy), "BUSY must come at once"
     for c in clients:
         node.destroy_client(c)
     assert planner.poll() is None
-    assert call(node, plan_client, conv.request_from_scene(scene)).status == PlanBite.Response.SUCCESS
+    assert Status(call(node, plan_client, request_from_scene(scene)).status) is Status.SUCCESS
 
 
 def test_parameters_answer_and_validate_while_planning(node, plan_client, planner):
@@ -207,7 +209,7 @@ def test_parameters_answer_and_validate_while_planning(node, plan_client, planne
 
     # Table II budgets for this plan, so that it surely takes longer than a parameter call.
     assert set_int("n_samples", 150).successful and set_int("n_clusters", 15).successful
-    plan_future = plan_client.call_async(conv.request_from_scene(Scene.build("carrot", "yaw"), seed=5))
+    plan_future = plan_client.call_async(request_from_scene(Scene.build("carrot", "yaw"), seed=5))
     time.sleep(0.05)  # let the request reach the worker
     t0 = time.monotonic()
     bad = Parameter(name="n_clusters", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
@@ -222,15 +224,15 @@ def test_parameters_answer_and_validate_while_planning(node, plan_client, planne
     res = call(node, set_client, SetParameters.Request(parameters=[wrong]), timeout=5.0).results[0]
     assert not res.successful and "default_method: unknown 'fast'" in res.reason
     rclpy.spin_until_future_complete(node, plan_future, timeout_sec=CALL_TIMEOUT)
-    assert plan_future.done() and plan_future.result().status == PlanBite.Response.SUCCESS
+    assert plan_future.done() and Status(plan_future.result().status) is Status.SUCCESS
     assert len(plan_future.result().alternatives) > 5  # planned with K = 15
     assert set_int("n_clusters", 6).successful and set_int("n_samples", 60).successful
 
     good = Parameter(name="default_method", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                                  string_value="distance"))
     assert call(node, set_client, SetParameters.Request(parameters=[good]), timeout=5.0).results[0].successful
-    resp = call(node, plan_client, conv.request_from_scene(Scene.build()))  # method "" -> the new default
-    assert resp.status == PlanBite.Response.SUCCESS and resp.plan.method == "distance"
+    resp = call(node, plan_client, request_from_scene(Scene.build()))  # method "" -> the new default
+    assert Status(resp.status) is Status.SUCCESS and resp.plan.method == "distance"
     good.value.string_value = "ce"
     assert call(node, set_client, SetParameters.Request(parameters=[good]), timeout=5.0).results[0].successful
     node.destroy_client(set_client)
@@ -242,8 +244,8 @@ def test_bite_plan_and_markers_are_published(node, plan_client):
     sub_plan = node.create_subscription(BitePlan, "/bite_plan", plans.append, LATCHED)
     sub_markers = node.create_subscription(MarkerArray, "/bite_plan/markers", markers.append, LATCHED)
     scene = Scene.build("carrot", "roll-pitch")
-    resp = call(node, plan_client, conv.request_from_scene(scene, seed=9))
-    assert resp.status == PlanBite.Response.SUCCESS, resp.message
+    resp = call(node, plan_client, request_from_scene(scene, seed=9))
+    assert Status(resp.status) is Status.SUCCESS, resp.message
     t_end = scene.T_base_mouth @ conv.pose_msgs_to_matrices(resp.plan.food_poses)[-1]
 
     def ours(array):  # markers of this plan (the latched ones of an earlier plan may come first)
@@ -280,7 +282,7 @@ def test_latest_food_and_mouth_are_used(node):
         client = wait_for(node, node.create_client(PlanBite, f"{ns}/plan_bite"), proc)
         empty = PlanBite.Request(food=FoodGeometry(), mouth=MouthState())
         resp = call(node, client, empty)
-        assert resp.status == PlanBite.Response.INVALID_REQUEST
+        assert Status(resp.status) is Status.INVALID_REQUEST
         assert "/food_geometry" in resp.message and "/mouth_state" in resp.message, resp.message
 
         scene = Scene.build("carrot", "horizontal")
@@ -295,20 +297,20 @@ def test_latest_food_and_mouth_are_used(node):
         deadline = time.monotonic() + 10.0
         while True:  # until the node has both messages
             resp = call(node, client, empty)
-            if resp.status != PlanBite.Response.INVALID_REQUEST or time.monotonic() > deadline:
+            if Status(resp.status) is not Status.INVALID_REQUEST or time.monotonic() > deadline:
                 break
             rclpy.spin_once(node, timeout_sec=0.2)
-        assert resp.status == PlanBite.Response.SUCCESS, resp.message
+        assert Status(resp.status) is Status.SUCCESS, resp.message
         fork = conv.pose_msgs_to_matrices(resp.plan.fork_poses)[-1]
         food_in_mouth = conv.pose_msgs_to_matrices(resp.plan.food_poses)[-1]
         used = Scene(scene.food, scene.T_fork_food, mouth, t_bm, scene.params)
         np.testing.assert_allclose(fork, used.base_forktip(food_in_mouth), atol=1e-6)
         assert final_pose_is_feasible(used, resp.plan)
         # A request that gives its own mouth but no food: food from the topic, mouth from the request.
-        req = conv.request_from_scene(scene)
+        req = request_from_scene(scene)
         req.food = FoodGeometry()
         resp = call(node, client, req)
-        assert resp.status == PlanBite.Response.SUCCESS, resp.message
+        assert Status(resp.status) is Status.SUCCESS, resp.message
         assert final_pose_is_feasible(scene, resp.plan)
         # A broken latched food is reported as such.
         broken = conv.food_to_msg(scene.food, scene.T_fork_food)
@@ -317,18 +319,18 @@ def test_latest_food_and_mouth_are_used(node):
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             resp = call(node, client, empty)
-            if resp.status == PlanBite.Response.INVALID_REQUEST:
+            if Status(resp.status) is Status.INVALID_REQUEST:
                 break
             rclpy.spin_once(node, timeout_sec=0.1)
         assert resp.message.startswith("food (latest /food_geometry): food.mesh.vertices"), resp.message
         # The mouth stream stops: once the latest /mouth_state is older than mouth_max_age
         # (1 s by default, unstamped: since receipt), a request without a mouth is refused...
         node.destroy_timer(timer)
-        no_mouth = conv.request_from_scene(scene)
+        no_mouth = request_from_scene(scene)
         no_mouth.mouth = MouthState()
         time.sleep(1.3)
         resp = call(node, client, no_mouth)
-        assert resp.status == PlanBite.Response.INVALID_REQUEST
+        assert Status(resp.status) is Status.INVALID_REQUEST
         assert resp.message.startswith("mouth (latest /mouth_state): ") and "mouth_max_age 1 s" in resp.message, \
             resp.message
         # ... also when it keeps coming but its header.stamp is 3 s old ...
@@ -341,7 +343,7 @@ def test_latest_food_and_mouth_are_used(node):
             resp = call(node, client, no_mouth)
             if "by its header.stamp" in resp.message:
                 break
-        assert resp.status == PlanBite.Response.INVALID_REQUEST and "old by its header.stamp" in resp.message, \
+        assert Status(resp.status) is Status.INVALID_REQUEST and "old by its header.stamp" in resp.message, \
             resp.message
         # ... and a fresh one is used again.
         node.destroy_timer(timer)
@@ -350,9 +352,9 @@ def test_latest_food_and_mouth_are_used(node):
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
             resp = call(node, client, no_mouth)
-            if resp.status != PlanBite.Response.INVALID_REQUEST:
+            if Status(resp.status) is not Status.INVALID_REQUEST:
                 break
-        assert resp.status == PlanBite.Response.SUCCESS, resp.message
+        assert Status(resp.status) is Status.SUCCESS, resp.message
         assert final_pose_is_feasible(used, resp.plan)
         node.destroy_timer(timer)
         node.destroy_publisher(food_pub)
@@ -363,7 +365,7 @@ def test_latest_food_and_mouth_are_used(node):
 
 # ----------------------------------------------------------------------------- CLI client
 def run_service_cli(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "bite_transfer_planner.ros.service_client", *args],
+    return subprocess.run([sys.executable, "-m", "bite_transfer_planner.cli.plan", "--service", *args],
                           capture_output=True, text=True, timeout=timeout)
 
 

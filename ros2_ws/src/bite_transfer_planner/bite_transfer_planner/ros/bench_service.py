@@ -67,13 +67,15 @@ def main(argv: list[str] | None = None) -> int:
 
     from rclpy.serialization import serialize_message
 
-    from bite_transfer_planner.cli.plan import params_from_args
-    from bite_transfer_planner.ros import conversions as conv
+    from bite_transfer_planner.params import PlannerParams
+    from bite_transfer_planner.ros.request import request_from_scene
     from bite_transfer_planner.scene import Scene
 
-    params = params_from_args(args)
+    table_ii = PlannerParams()
+    params = PlannerParams(n_samples=table_ii.n_samples if args.n is None else args.n,
+                           n_clusters=table_ii.n_clusters if args.k is None else args.k)
     scene = Scene.build(args.food, args.preset, params=params)
-    request = conv.request_from_scene(scene, method=args.method, seed=args.seed)
+    request = request_from_scene(scene, method=args.method, seed=args.seed)
 
     root = os.environ.get("BITE_TRANSFER_ROOT", "")
     cli = os.path.join(root, ".venv", "bin", "bite-transfer") if root else "bite-transfer"
@@ -137,8 +139,9 @@ def _measure(server_cmd, log, request, params, method, n_requests, what):
     from bite_transfer_msgs.srv import PlanBite
     from rclpy.executors import SingleThreadedExecutor
 
-    from bite_transfer_planner.pipeline import BitePlanner
+    from bite_transfer_planner.pipeline import BitePlanner, Status
     from bite_transfer_planner.ros import conversions as conv
+    from bite_transfer_planner.ros.request import request_to_problem
 
     proc = subprocess.Popen(server_cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     context = rclpy.Context()
@@ -166,7 +169,7 @@ def _measure(server_cmd, log, request, params, method, n_requests, what):
 
         def plan_here(planner):
             t0 = time.perf_counter()
-            prob = conv.request_to_problem(request, params, method)
+            prob = request_to_problem(request, params, method)
             t1 = time.perf_counter()
             result = planner.plan(prob.scene, prob.method, prob.weights, prob.seed, prob.timeout, prob.start_q)
             t2 = time.perf_counter()
@@ -182,7 +185,7 @@ def _measure(server_cmd, log, request, params, method, n_requests, what):
             # (a full collection while a response is decoded would be counted as overhead).
             gc.collect()
             gc.freeze()
-            if warm.status != PlanBite.Response.SUCCESS:
+            if Status(warm.status) is not Status.SUCCESS:
                 print(f"bench_service: {what}: warm-up request: {conv.status_name(warm.status)}: {warm.message}",
                       file=sys.stderr)
                 return None
