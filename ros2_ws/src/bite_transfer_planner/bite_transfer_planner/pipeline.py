@@ -4,17 +4,9 @@
 
 sample D_g -> k-medoids -> exact check of the medoids -> h-BiRRT from the start food pose
 p_0 to every checked goal (search/) -> shortcut smoothing -> the cheapest path is the
-plan, the others are alternatives.  Methods (Section IV, Eqs. 5-15; the cost table is in costs/model.py):
-
-=============  ====================================  ======================================
-method         g (cost so far, start tree)           h (heuristic to goal p_G)
-=============  ====================================  ======================================
-distance       sum d (Eq. 5)                         d(p, p_G) (Eq. 6)
-efficiency     sum d (Eq. 10)                        d + beta_E J_E(p_G) (Eq. 11)
-comfort        sum d (1 + gamma_C J_C(mid)) (12/14)  d + beta_C J_C(p_G) (Eq. 13)
-ce             sum d (1 + gamma_C J_C(mid)) (Eq. 14)  d + beta_C J_C + beta_E J_E (Eq. 15)
-fixed          distance-only planner to goals with the food type's fixed final orientation
-=============  ====================================  ======================================
+plan, the others are alternatives.  Methods (Section IV, Eqs. 5-15): ``distance``,
+``efficiency``, ``comfort``, ``ce`` (their g and h: costs/model.py) and the ``fixed`` baseline
+(a distance-only planner to goals with the food type's fixed final orientation, goals/fixed.py).
 
 A BitePlanner keeps one pybullet client (the Panda) across calls, so repeated plans (the
 planner node, the evaluation) do not pay for loading the robot.  Not thread-safe: use one
