@@ -13,8 +13,8 @@ from bite_transfer_msgs.msg import BitePlan, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.pipeline import Plan, PlanResult, Status, Weights
+from bite_transfer_planner.ros import builders, markers, request
 from bite_transfer_planner.ros import conversions as conv
-from bite_transfer_planner.ros import markers, request
 from bite_transfer_planner.scene import PRESETS, Scene
 from geometry_msgs.msg import Point
 from visualization_msgs.msg import Marker
@@ -325,6 +325,43 @@ def test_markers_show_path_goals_and_mouth(scene):
 def test_bite_plan_message_types():
     assert isinstance(conv.plan_to_msg(Plan("ce", np.zeros((0, 4, 4)), np.zeros((0, 4, 4)), np.zeros((0, 7)),
                                             np.zeros(0), 0, 0, 0, 0, 0)), BitePlan)
+
+
+# The fast builders stay because they halve the response build (bench_service); these tests
+# hold them to the plain constructors.
+def test_fast_message_builders_equal_the_plain_ones():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    assert builders.FAST_MESSAGES  # the generated classes are the ones the fast path expects
+    assert builders.pose_msgs is builders._pose_msgs_fast and builders.bite_plan is builders._bite_plan_fast
+    rng = np.random.default_rng(4)
+    pos, quat = rng.normal(size=(20, 3)).tolist(), rng.normal(size=(20, 4)).tolist()
+    q, t = rng.normal(size=(20, 7)).tolist(), np.sort(rng.uniform(0, 30, 20)).tolist() + [2.9999999999]
+    fast, plain = builders._pose_msgs_fast(pos, quat), builders._pose_msgs(pos, quat)
+    assert fast == plain
+    fast_t, plain_t = builders._traj_points_fast(q + [q[0]], t), builders._traj_points(q + [q[0]], t)
+    assert fast_t == plain_t
+    plan = BitePlan(food_poses=fast)
+    plan.joint_trajectory.points = fast_t
+    assert deserialize_message(serialize_message(plan), BitePlan) == BitePlan(
+        food_poses=plain, joint_trajectory=plan.joint_trajectory.__class__(points=plain_t))
+
+
+def test_fast_bite_plan_shell_equals_the_plain_one():
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    poses = builders._pose_msgs([[0.1, 0.2, 0.3]] * 3, [[0.0, 0.0, 0.0, 1.0]] * 3)
+    points = builders._traj_points([[0.1] * 7] * 2, [0.0, 1.5])
+    values = (0.04, 0.9, 0.31, 1.8, 0.07, 0.002, 0.45)
+    for stamp in (None, Time(sec=12, nanosec=345)):
+        fast = builders._bite_plan_fast("comfort", poses[:2], poses[2:], points, values, stamp)
+        plain = builders._bite_plan("comfort", poses[:2], poses[2:], points, values, stamp)
+        assert fast == plain
+        assert deserialize_message(serialize_message(fast), BitePlan) == plain
+        assert fast.header.frame_id == fast.joint_trajectory.header.frame_id == "base"
+        assert list(fast.joint_trajectory.joint_names) == [f"panda_joint{i}" for i in range(1, 8)]
+
 
 
 def test_mouth_age_by_stamp_or_receipt():

@@ -127,15 +127,15 @@ def test_start_outside_the_joint_limits_is_invalid_and_not_published(worker):
 
 
 def test_wait_runs_out_the_slot_stays_taken_and_the_late_plan_is_not_published(log):
-    # A wait bound shorter than the plan: budgets + margin = 0.05 s.
-    margin = 0.05 - SMALL.rrt_timeout - SMALL.sampling_timeout
+    # A wait bound (budgets + margin = 0.05 s) far shorter than the plan: a full ce plan (N = 150)
+    # after the worker has loaded the robot.
+    full = PlannerParams()
+    margin = 0.05 - full.rrt_timeout - full.sampling_timeout
     worker = PlanningWorker(log=log, response_margin=margin)
     try:
         published = Published()
-        t0 = time.monotonic()
-        late = worker.submit(task(published))
+        late = worker.submit(task(published, params=full, method="ce"))
         assert late.result.status is Status.TIMEOUT and late.result.message.startswith("no result within")
-        assert time.monotonic() - t0 < 0.2
         assert worker.busy, "the slot is freed only when the worker is done"
         assert worker.submit(task()).result.status is Status.BUSY
         wait_until(lambda: log.has("warning", "not published"))

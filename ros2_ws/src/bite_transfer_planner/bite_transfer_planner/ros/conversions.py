@@ -32,19 +32,18 @@ import numpy as np
 from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAME, BASE_FRAMES, FORK_FRAME
 from bite_transfer_core.geometry.foods import FoodModel, food_from_mesh
 from bite_transfer_core.geometry.mouth import MouthModel
-from bite_transfer_core.ros.time import duration_msg, to_seconds
+from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import invert_transform, matrix_to_pose, pose_to_matrix
 from bite_transfer_msgs.msg import BitePlan, CostWeights, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
 from geometry_msgs.msg import Point, Pose, Vector3
 from sensor_msgs.msg import JointState
 from shape_msgs.msg import Mesh, MeshTriangle
-from trajectory_msgs.msg import JointTrajectoryPoint
 
 from bite_transfer_planner.costs.model import WEIGHT_NAMES, Weights
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.pipeline import Plan, PlanResult, Status
-from bite_transfer_planner.ros import validation
+from bite_transfer_planner.ros import builders, validation
 
 MAX_FOOD_OFFSET = validation.MAX_FOOD_OFFSET
 MAX_MOUTH_DISTANCE = validation.MAX_MOUTH_DISTANCE
@@ -69,50 +68,6 @@ def pose_msg_to_matrix(pose: Pose, field_name: str, max_distance: float = math.i
     return pose_to_matrix(p, q)
 
 
-def _pose_msgs(pos: list, quat: list) -> list[Pose]:
-    """Pose messages from positions [[x, y, z], ...] and quaternions [[x, y, z, w], ...]."""
-    out = []
-    for (px, py, pz), (qx, qy, qz, qw) in zip(pos, quat):
-        p = Pose()
-        a = p.position
-        a.x, a.y, a.z = px, py, pz
-        o = p.orientation
-        o.x, o.y, o.z, o.w = qx, qy, qz, qw
-        out.append(p)
-    return out
-
-
-def _traj_points(joints: list, times: list) -> list[JointTrajectoryPoint]:
-    """JointTrajectoryPoints from positions [[q1..q7], ...] [rad] and times [s]."""
-    out = []
-    for q, t in zip(joints, times):
-        pt = JointTrajectoryPoint()
-        pt.positions = q
-        pt.time_from_start = duration_msg(t)
-        out.append(pt)
-    return out
-
-
-def _bite_plan(method: str, food_poses: list, fork_poses: list, points: list, values: tuple,
-                     stamp=None) -> BitePlan:
-    """BitePlan shell (header and trajectory in base, panda_joint1..7) around built parts;
-    ``values``: comfort, efficiency, distance and total cost, sampling, clustering and
-    planning time."""
-    msg = BitePlan()
-    msg.header.frame_id = BASE_FRAME
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.method = method
-    msg.food_poses, msg.fork_poses = food_poses, fork_poses
-    traj = msg.joint_trajectory
-    traj.header.frame_id = BASE_FRAME
-    traj.joint_names = list(ARM_JOINT_NAMES)
-    traj.points = points
-    (msg.comfort_cost, msg.efficiency_cost, msg.distance_cost, msg.total_cost,
-     msg.sampling_time, msg.clustering_time, msg.planning_time) = values
-    return msg
-
-
 def matrices_to_pose_msgs(t: np.ndarray) -> list[Pose]:
     """(L, 4, 4) or (4, 4) transforms -> list of geometry_msgs/Pose (quaternions x, y, z, w)."""
     t = np.asarray(t, float)
@@ -121,7 +76,7 @@ def matrices_to_pose_msgs(t: np.ndarray) -> list[Pose]:
     if len(t) == 0:
         return []
     pos, quat = matrix_to_pose(t)
-    return _pose_msgs(pos.tolist(), quat.tolist())
+    return builders.pose_msgs(pos.tolist(), quat.tolist())
 
 
 def matrix_to_pose_msg(t: np.ndarray) -> Pose:
@@ -321,7 +276,7 @@ def plans_to_msgs(plans: list[Plan], timings: dict | None = None, T_source_food:
                  np.asarray(plan.fork_poses, float).reshape(-1, 4, 4)]
         counts += [len(mats[-2]), len(mats[-1])]
     pos, quat = matrix_to_pose(np.concatenate(mats))
-    poses = _pose_msgs(pos.tolist(), quat.tolist())
+    poses = builders.pose_msgs(pos.tolist(), quat.tolist())
     bounds = np.concatenate([[0], np.cumsum(counts)]).tolist()
     times_fields = timing_fields(timings or {})
     out = []
@@ -330,9 +285,9 @@ def plans_to_msgs(plans: list[Plan], timings: dict | None = None, T_source_food:
         times = np.asarray(plan.times, float).reshape(-1)
         values = (float(plan.comfort_cost), float(plan.efficiency_cost), float(plan.distance_cost),
                   float(plan.total_cost), *times_fields)
-        out.append(_bite_plan(plan.method, poses[bounds[2 * i]:bounds[2 * i + 1]],
+        out.append(builders.bite_plan(plan.method, poses[bounds[2 * i]:bounds[2 * i + 1]],
                               poses[bounds[2 * i + 1]:bounds[2 * i + 2]],
-                              _traj_points(joints.tolist(), times.tolist()), values, stamp))
+                              builders.traj_points(joints.tolist(), times.tolist()), values, stamp))
     return out
 
 
