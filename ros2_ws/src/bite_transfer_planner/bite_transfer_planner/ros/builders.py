@@ -4,7 +4,7 @@ BitePlan shell.
 The plain builders use the generated constructors.  A plan and its alternatives are hundreds of
 poses per answer, and rosidl's generated ``__init__`` builds default sub-messages that are thrown
 away and goes through the property setters, so the fast builders fill the ``__slots__`` directly
-instead: ``bench_service`` shows them taking the response build from about 2.2 ms to 1.0 ms.
+instead, which roughly halves the response build (``bench_service``'s "result -> response" line).
 They are used only when they give messages equal to the plain ones (checked once at import,
 :func:`fast_builders_work`; a test holds them to it) and field checking
 (ROS_PYTHON_CHECK_FIELDS=1) is off.
