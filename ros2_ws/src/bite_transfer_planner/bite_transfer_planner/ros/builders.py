@@ -50,7 +50,7 @@ def _traj_points(joints: list, times: list) -> list[JointTrajectoryPoint]:
 
 
 def _bite_plan(method: str, food_poses: list, fork_poses: list, points: list, values: tuple,
-                     stamp=None) -> BitePlan:
+               stamp=None) -> BitePlan:
     """BitePlan shell (header and trajectory in base, panda_joint1..7) around built parts;
     ``values``: comfort, efficiency, distance and total cost, sampling, clustering and
     planning time."""
@@ -102,26 +102,6 @@ def _traj_points_fast(joints: list, times: list) -> list[JointTrajectoryPoint]:
         pt._time_from_start = d
         out.append(pt)
     return out
-
-
-def _bite_plan(method: str, food_poses: list, fork_poses: list, points: list, values: tuple,
-                     stamp=None) -> BitePlan:
-    """BitePlan shell (header and trajectory in base, panda_joint1..7) around built parts;
-    ``values``: comfort, efficiency, distance and total cost, sampling, clustering and
-    planning time."""
-    msg = BitePlan()
-    msg.header.frame_id = BASE_FRAME
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.method = method
-    msg.food_poses, msg.fork_poses = food_poses, fork_poses
-    traj = msg.joint_trajectory
-    traj.header.frame_id = BASE_FRAME
-    traj.joint_names = list(ARM_JOINT_NAMES)
-    traj.points = points
-    (msg.comfort_cost, msg.efficiency_cost, msg.distance_cost, msg.total_cost,
-     msg.sampling_time, msg.clustering_time, msg.planning_time) = values
-    return msg
 
 
 def _header_fast(stamp) -> Header:
