@@ -2,7 +2,7 @@
 
 A greedy loop: plan a bite for the current food, take it — the bite cuts the mesh at the
 face plane at the goal pose and keeps the part outside the mouth (the same slicing model as
-the efficiency cost, Eq. 9; costs/efficiency.bite) — and re-plan on the new geometry, which
+the efficiency cost, Eq. 9; bite_transfer_core.geometry.cut.bite) — and re-plan on the new geometry, which
 stays where it was on the fork, until the remaining volume falls below
 ``min_remaining_fraction`` of the first, ``max_bites`` were taken, or planning fails.
 The robot goes back to its start configuration between bites.
@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from bite_transfer_core.geometry.cut import bite
 from bite_transfer_core.geometry.foods import FoodModel
 
-from bite_transfer_planner.costs.efficiency import bite
 from bite_transfer_planner.pipeline import BitePlanner, PlanResult, Status, Weights
 from bite_transfer_planner.scene import Scene
 

@@ -81,7 +81,7 @@ class FoodModel:
     vertices: (V, 3) float [m]; faces: (F, 3) int (outward, counter-clockwise).
     T_source_food: (4, 4) pose of the food frame in the frame the source mesh was given in
         (identity for meshes already in a food frame); lets callers re-express poses, e.g.
-        after :func:`~bite_transfer_planner.costs.efficiency.bite`.
+        after :func:`~bite_transfer_core.geometry.cut.bite`.
     """
 
     food_type: str

@@ -12,13 +12,15 @@ By the divergence theorem the volume of the clipped solid is the sum over ITS bo
 which is the clipped surface plus the planar cap where the solid meets z = 0; the cap's
 tetrahedra with apex O are flat (O lies in the cap's plane), so they contribute zero and
 the cap never has to be built.
-:func:`bite` performs the same cut as a mesh boolean (manifold3d) for the multi-bite loop.
+The multi-bite loop's cut, the same slicing model as a mesh boolean, is
+``bite_transfer_core.geometry.cut.bite`` (re-exported here).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from bite_transfer_core.geometry.foods import FoodModel, food_from_mesh, from_manifold, to_manifold
+from bite_transfer_core.geometry.cut import bite  # noqa: F401  (the multi-bite cut, re-exported)
+from bite_transfer_core.geometry.foods import FoodModel
 
 
 def _triangles_in_mouth(triangles: np.ndarray, T_mouth_food: np.ndarray) -> np.ndarray:
@@ -95,26 +97,3 @@ def efficiency_cost(food: FoodModel, T_mouth_food, n: float = 3.0) -> np.ndarray
     vf = volume_outside_triangles(food.triangles, T_mouth_food)
     ratio = np.clip(vf / food.volume, 0.0, 1.0)
     return ratio ** (1.0 / n)
-
-
-def bite(food: FoodModel, T_mouth_food, return_transform: bool = False, min_volume: float = 1e-12):
-    """Cut the food at the face plane (z = 0 at pose T_mouth_food (4,4)) and keep the part
-    outside the mouth (z >= 0), re-expressed in its own food frame (manifold3d boolean).
-
-    Returns a FoodModel (same food_type), or None if less than ``min_volume`` [m^3] is left.
-    With ``return_transform``: (FoodModel | None, T_food_newfood (4,4)), the new food frame
-    in the old one, so that the new pose on the fork is T_fork_food @ T_food_newfood.
-    """
-    t = np.asarray(T_mouth_food, dtype=float)
-    man = to_manifold(food.vertices, food.faces)
-    # the food in the mouth frame, trimmed to the half-space z >= 0
-    man_m = man.transform(t[:3, :4]).trim_by_plane((0.0, 0.0, 1.0), 0.0)
-    if man_m.is_empty() or man_m.volume() < min_volume:
-        return (None, np.eye(4)) if return_transform else None
-    # back into the old food frame, then re-framed
-    t_inv = np.linalg.inv(t)
-    v, f = from_manifold(man_m.transform(t_inv[:3, :4]))
-    new = food_from_mesh(v, f, food.food_type)
-    return (new, new.T_source_food) if return_transform else new
-
-
