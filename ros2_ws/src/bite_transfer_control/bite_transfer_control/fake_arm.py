@@ -3,8 +3,8 @@
 Mini45-like F/T sensor between the hand and the fork.
 
 * ``FakeArm.step(twist, dt)``: the commanded fork_tip twist (base frame) becomes joint
-  velocities by damped least squares on the fork_tip Jacobian (numerical, from the model's
-  FK), scaled down to ``max_joint_speed`` and stopped at the joint limits; the joints
+  velocities by damped least squares on the fork_tip Jacobian (``PandaFork.jacobian``),
+  scaled down to ``max_joint_speed`` and stopped at the joint limits; the joints
   integrate.
 * ``FakeArm.ft_raw(external_force)``: what the sensor reads, in its own frame (axes of
   fork_tip, origin ``sensor_offset`` m behind the tips along -z): the payload's weight and
@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from bite_transfer_core.frames import GRAVITY
-from scipy.spatial.transform import Rotation
 
 
 @dataclass(frozen=True)
@@ -77,6 +76,8 @@ class FakeArm:
             raise ValueError("q0: need 7 finite joint angles [rad]")
         self.q = np.clip(self.q, robot.lower, robot.upper)
         self.qd = np.zeros(7)
+        self.payload_mass = float(self.params.payload_mass)  # [kg] may change (food eaten, new food)
+        self.payload_com = np.asarray(self.params.payload_com, dtype=float)  # [m] sensor frame
         self._rng = np.random.default_rng(seed)
         self.t_sensor_forktip = np.eye(4)
         self.t_sensor_forktip[2, 3] = self.params.sensor_offset
@@ -91,18 +92,9 @@ class FakeArm:
         """T_base_sensor (4, 4)."""
         return self.fork_pose(q) @ self._t_forktip_sensor
 
-    def jacobian(self, q=None, eps: float = 1e-6) -> np.ndarray:
-        """(6, 7) fork_tip Jacobian: linear [m/rad] over angular [rad/rad], base frame
-        (central differences of the FK)."""
-        q = self.q if q is None else np.asarray(q, dtype=float)
-        jac = np.empty((6, 7))
-        for j in range(7):
-            dq = np.zeros(7)
-            dq[j] = eps
-            t_plus, t_minus = self.robot.fk(q + dq), self.robot.fk(q - dq)
-            jac[:3, j] = (t_plus[:3, 3] - t_minus[:3, 3]) / (2 * eps)
-            jac[3:, j] = Rotation.from_matrix(t_plus[:3, :3] @ t_minus[:3, :3].T).as_rotvec() / (2 * eps)
-        return jac
+    def jacobian(self, q=None) -> np.ndarray:
+        """(6, 7) fork_tip Jacobian: linear [m/rad] over angular [rad/rad], base frame."""
+        return self.robot.jacobian(self.q if q is None else q)
 
     def step(self, twist, dt: float) -> np.ndarray:
         """Apply the fork_tip twist (6,) [m/s, rad/s, base] for dt [s]; returns the joint
@@ -126,21 +118,31 @@ class FakeArm:
         return self.qd.copy()
 
     # --- F/T ----------------------------------------------------------------------------
-    def ft_true(self, external_force=None, q=None) -> tuple[np.ndarray, np.ndarray]:
-        """Noise-free reading (force (3,) [N], torque (3,) [N m], sensor frame)."""
+    def set_payload(self, mass: float, com) -> None:
+        """The payload beyond the sensor now: mass [kg] >= 0, centre of mass (3,) [m] in the sensor frame."""
+        com = np.asarray(com, dtype=float)
+        if not (np.isfinite(mass) and mass >= 0) or com.shape != (3,) or not np.all(np.isfinite(com)):
+            raise ValueError("payload: need a finite mass >= 0 [kg] and 3 finite com values [m], "
+                             f"got {mass!r}, {com!r}")
+        self.payload_mass, self.payload_com = float(mass), com
+
+    def ft_true(self, external_force=None, q=None, external_torque=None) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free reading (force (3,) [N], torque (3,) [N m], sensor frame) with an external
+        force (3,) [N, base] and torque (3,) [N m, base] about the fork tips."""
         p = self.params
         r = self.sensor_pose(q)[:3, :3]
         f_ext = np.zeros(3) if external_force is None else np.asarray(external_force, dtype=float)
-        weight = p.payload_mass * (r.T @ GRAVITY)
-        com = np.asarray(p.payload_com, dtype=float)
+        weight = self.payload_mass * (r.T @ GRAVITY)
         f_tip = r.T @ f_ext  # the external force in the sensor frame, acting at the tips
         tip = self.t_sensor_forktip[:3, 3]
         force = weight + f_tip + np.asarray(p.force_bias)
-        torque = np.cross(com, weight) + np.cross(tip, f_tip) + np.asarray(p.torque_bias)
+        torque = np.cross(self.payload_com, weight) + np.cross(tip, f_tip) + np.asarray(p.torque_bias)
+        if external_torque is not None:
+            torque = torque + r.T @ np.asarray(external_torque, dtype=float)
         return force, torque
 
-    def ft_raw(self, external_force=None, q=None) -> tuple[np.ndarray, np.ndarray]:
+    def ft_raw(self, external_force=None, q=None, external_torque=None) -> tuple[np.ndarray, np.ndarray]:
         """A reading as the sensor gives it: ``ft_true`` plus Gaussian noise."""
-        f, t = self.ft_true(external_force, q)
+        f, t = self.ft_true(external_force, q, external_torque)
         p = self.params
         return f + self._rng.normal(0.0, p.force_noise, 3), t + self._rng.normal(0.0, p.torque_noise, 3)

@@ -190,3 +190,19 @@ def test_close_disconnects():
     r.close()
     assert p.getConnectionInfo(physicsClientId=cid)["isConnected"] == 0
     r.close()  # idempotent
+
+
+def test_jacobian_matches_finite_differences_of_fk(robot):
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    for q in [robot.home, *rng.uniform(robot.lower * 0.8, robot.upper * 0.8, (3, 7))]:
+        jac = robot.jacobian(q)
+        num = np.empty((6, 7))
+        for j in range(7):
+            dq = np.zeros(7)
+            dq[j] = 1e-4  # pybullet's FK is about float32-precise: a smaller step is noise
+            tp, tm = robot.fk(q + dq), robot.fk(q - dq)
+            num[:3, j] = (tp[:3, 3] - tm[:3, 3]) / 2e-4
+            num[3:, j] = Rotation.from_matrix(tp[:3, :3] @ tm[:3, :3].T).as_rotvec() / 2e-4
+        assert np.max(np.abs(jac - num)) < 2e-3

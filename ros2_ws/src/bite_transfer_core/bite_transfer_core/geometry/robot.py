@@ -164,6 +164,17 @@ class PandaFork:
         self.set_q(q)
         return self._hand_pose() @ self._t_hand_forktip
 
+    def jacobian(self, q) -> np.ndarray:
+        """(6, 7) fork_tip Jacobian at q (7,) [rad], base frame: linear rows [m/rad] over
+        angular rows [rad/rad] (pybullet's analytic ``calculateJacobian`` at the tine tips)."""
+        q = self._check_q(q)
+        self.set_q(q)
+        dofs = [float(x) for x in q] + [GRASP_FINGER_OPENING] * len(self._finger_idx)
+        zeros = [0.0] * len(dofs)
+        lin, ang = p.calculateJacobian(self.body, self._hand_idx, self._t_hand_forktip[:3, 3].tolist(), dofs,
+                                       zeros, zeros, physicsClientId=self.client)
+        return np.vstack([np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]])
+
     def fk_links(self, q) -> dict[str, np.ndarray]:
         """World (base) poses (4, 4) of each link's mesh frame at q (7,); keys = ``LINK_NAMES``."""
         return dict(zip(LINK_NAMES, self.fk_links_array(q)))
