@@ -25,6 +25,11 @@ import numpy as np
 from bite_transfer_core.frames import GRAVITY
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two (3,) vectors (np.cross costs ~60 us a call; this ~2)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 @dataclass(frozen=True)
 class FakeArmParams:
     """The simulated arm and sensor (units in the comments)."""
@@ -106,7 +111,7 @@ class FakeArm:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt: must be a finite time step > 0 [s], got {dt!r}")
         p = self.params
-        jac = self.jacobian()
+        jac = self.jac = self.jacobian()
         lam2 = p.damping ** 2
         qd = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), tw)
         fastest = float(np.max(np.abs(qd))) if qd.size else 0.0
@@ -116,6 +121,11 @@ class FakeArm:
         self.qd = (q_next - self.q) / dt
         self.q = q_next
         return self.qd.copy()
+
+    def tip_twist(self) -> np.ndarray:
+        """(6,) the fork_tip twist of the last step [m/s, rad/s, base] (J qd at its start)."""
+        jac = getattr(self, "jac", None)
+        return np.zeros(6) if jac is None else jac @ self.qd
 
     # --- F/T ----------------------------------------------------------------------------
     def set_payload(self, mass: float, com) -> None:
@@ -136,7 +146,7 @@ class FakeArm:
         f_tip = r.T @ f_ext  # the external force in the sensor frame, acting at the tips
         tip = self.t_sensor_forktip[:3, 3]
         force = weight + f_tip + np.asarray(p.force_bias)
-        torque = np.cross(self.payload_com, weight) + np.cross(tip, f_tip) + np.asarray(p.torque_bias)
+        torque = cross3(self.payload_com, weight) + cross3(tip, f_tip) + np.asarray(p.torque_bias)
         if external_torque is not None:
             torque = torque + r.T @ np.asarray(external_torque, dtype=float)
         return force, torque

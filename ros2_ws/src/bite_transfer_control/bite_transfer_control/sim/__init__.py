@@ -1,0 +1,1 @@
+"""The fake hardware's simulation (node-free): the PyBullet world, its camera and its person."""
