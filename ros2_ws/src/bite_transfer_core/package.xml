@@ -11,6 +11,8 @@
        ROS only in bite_transfer_core/ros/ (pyproject.toml's import-linter contracts). -->
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>shape_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- pip-only libraries (rosdep pip keys) -->
   <exec_depend>python3-trimesh-pip</exec_depend>

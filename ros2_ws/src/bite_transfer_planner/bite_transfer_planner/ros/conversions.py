@@ -29,16 +29,17 @@ import threading
 from collections import OrderedDict
 
 import numpy as np
-from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAME, BASE_FRAMES, FORK_FRAME
+from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAMES
 from bite_transfer_core.geometry.foods import FoodModel, food_from_mesh
 from bite_transfer_core.geometry.mouth import MouthModel
+from bite_transfer_core.ros import messages
 from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import invert_transform, matrix_to_pose, pose_to_matrix
 from bite_transfer_msgs.msg import BitePlan, CostWeights, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
-from geometry_msgs.msg import Point, Pose, Vector3
+from geometry_msgs.msg import Pose
 from sensor_msgs.msg import JointState
-from shape_msgs.msg import Mesh, MeshTriangle
+from shape_msgs.msg import Mesh
 
 from bite_transfer_planner.costs.model import WEIGHT_NAMES, Weights
 from bite_transfer_planner.params import PlannerParams
@@ -111,11 +112,7 @@ def mesh_msg_to_arrays(mesh: Mesh, field_name: str = "food.mesh") -> tuple[np.nd
 
 def arrays_to_mesh_msg(vertices: np.ndarray, faces: np.ndarray) -> Mesh:
     """vertices (V, 3) [m], faces (F, 3) -> shape_msgs/Mesh."""
-    msg = Mesh()
-    msg.vertices = [Point(x=x, y=y, z=z) for x, y, z in np.asarray(vertices, float).tolist()]
-    msg.triangles = [MeshTriangle(vertex_indices=np.asarray(tri, dtype=np.uint32))
-                     for tri in np.asarray(faces, np.int64)]
-    return msg
+    return messages.mesh_msg(vertices, faces)
 
 
 # Validated, re-framed foods by mesh content: a re-plan for the same food (the usual case: the
@@ -156,17 +153,7 @@ def food_from_msg(msg: FoodGeometry, prefix: str = "food") -> tuple[FoodModel, n
 
 def food_to_msg(food: FoodModel, T_fork_food: np.ndarray, stamp=None) -> FoodGeometry:
     """FoodModel (mesh in its food frame) and p_f = T_fork_food (4, 4) -> FoodGeometry."""
-    msg = FoodGeometry()
-    msg.header.frame_id = FORK_FRAME
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.food_type = food.food_type
-    msg.mesh = arrays_to_mesh_msg(food.vertices, food.faces)
-    msg.pose_on_fork = matrix_to_pose_msg(T_fork_food)
-    ext = [float(x) for x in food.extents]
-    msg.extents = Vector3(x=ext[0], y=ext[1], z=ext[2])
-    msg.volume = float(food.volume)
-    return msg
+    return messages.fill_food_geometry(FoodGeometry(), food, T_fork_food, stamp)
 
 
 # ----------------------------------------------------------------------------- mouth
@@ -201,17 +188,7 @@ def mouth_from_msg(msg: MouthState, depth: float, prefix: str = "mouth",
 
 def mouth_to_msg(mouth: MouthModel, T_base_mouth: np.ndarray, stamp=None) -> MouthState:
     """MouthModel and T_base_mouth (4, 4) -> an open, detected MouthState in base."""
-    msg = MouthState()
-    msg.header.frame_id = BASE_FRAME
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.detected = True
-    msg.pose = matrix_to_pose_msg(T_base_mouth)
-    msg.width = float(mouth.width)
-    msg.height = float(mouth.height)
-    msg.is_open = True
-    msg.confidence = 1.0
-    return msg
+    return messages.fill_mouth_state(MouthState(), mouth, T_base_mouth, stamp)
 
 
 # ----------------------------------------------------------------------------- joints, weights
