@@ -35,10 +35,12 @@ $(VENV)/bin/activate:
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-# Python pins (requirements.txt), then the CMake export-path fix for the ROS wheels.
-$(VENV)/.requirements.stamp: $(ROOT)/requirements.txt $(VENV)/bin/activate $(ROOT)/scripts/fix_cmake_paths.py
+# Python pins (requirements.txt, then requirements-nodeps.txt without dependencies), then the CMake export-path fix for the ROS wheels.
+$(VENV)/.requirements.stamp: $(ROOT)/requirements.txt $(ROOT)/requirements-nodeps.txt $(VENV)/bin/activate \
+                             $(ROOT)/scripts/fix_cmake_paths.py
 	@echo "setup: installing pinned Python packages into .venv (first run: a few minutes)"
 	$(PY) -m pip install --progress-bar off -q -r $(ROOT)/requirements.txt
+	$(PY) -m pip install --progress-bar off -q --no-deps -r $(ROOT)/requirements-nodeps.txt
 	$(PY) $(ROOT)/scripts/fix_cmake_paths.py
 	touch $@
 

@@ -30,7 +30,11 @@ RUN python3 -m pip install --break-system-packages --no-cache-dir \
       pytest-timeout==2.4.0 \
       ruff==0.17.7 \
       import-linter==2.16 \
-      grimp==3.21
+      grimp==3.21 \
+      absl-py==2.5.1 \
+      flatbuffers==26.12.11 \
+      protobuf==4.25.9 && \
+    python3 -m pip install --break-system-packages --no-cache-dir --no-deps mediapipe==0.10.14
 
 WORKDIR /ws
 COPY ros2_ws/src /ws/src

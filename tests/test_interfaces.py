@@ -16,8 +16,8 @@ from ament_index_python.packages import get_package_share_directory
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-MESSAGES = [msg.FoodGeometry, msg.MouthState, msg.CostWeights, msg.BitePlan]
-SERVICES = [srv.PlanBite, srv.PerceiveFood]
+MESSAGES = [msg.FoodGeometry, msg.MouthState, msg.CostWeights, msg.BitePlan, msg.BiteEvent]
+SERVICES = [srv.PlanBite, srv.PerceiveFood, srv.SetFood, srv.SetPerson]
 ACTIONS = [act.CalibrateFT, act.ExecuteBite, act.Feed]
 
 

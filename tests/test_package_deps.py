@@ -47,13 +47,14 @@ ROSDEP_KEYS = {
     "fcl": "python3-fcl-pip",  # PyPI python-fcl
     "kmedoids": "python3-kmedoids-pip",
     "manifold3d": "python3-manifold3d-pip",
+    "mediapipe": "python3-mediapipe-pip",
     "rosbags": "python3-rosbags-pip",
     "torch": "python3-torch-pip",
     # ROS 2 packages: the key is the package name
     **{name: name for name in (
         "action_msgs", "ament_index_python", "builtin_interfaces", "diagnostic_msgs",
         "geometry_msgs", "launch", "launch_ros", "lifecycle_msgs", "rcl_interfaces", "rclpy",
-        "rosidl_runtime_py", "sensor_msgs", "shape_msgs", "std_msgs", "std_srvs",
+        "rosgraph_msgs", "rosidl_runtime_py", "sensor_msgs", "shape_msgs", "std_msgs", "std_srvs",
         "trajectory_msgs", "unique_identifier_msgs", "visualization_msgs",
     )},
     # This workspace's packages

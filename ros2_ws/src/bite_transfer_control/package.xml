@@ -13,6 +13,7 @@
   <exec_depend>bite_transfer_core</exec_depend>
   <exec_depend>bite_transfer_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -22,9 +23,15 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-pybullet-pip</exec_depend>
+  <exec_depend>python3-trimesh-pip</exec_depend>
+  <exec_depend>python3-manifold3d-pip</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
 
   <test_depend>bite_transfer_planner</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-mediapipe-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

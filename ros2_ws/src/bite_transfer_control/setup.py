@@ -22,6 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "fake_hardware = bite_transfer_control.nodes.fake_hardware:main",
         ],
     },
 )

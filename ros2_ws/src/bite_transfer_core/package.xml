@@ -9,6 +9,7 @@
 
   <!-- Every dependency its code imports, as rosdep keys (tests/test_package_deps.py checks it).
        ROS only in bite_transfer_core/ros/ (pyproject.toml's import-linter contracts). -->
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -193,8 +193,6 @@ def test_close_disconnects():
 
 
 def test_jacobian_matches_finite_differences_of_fk(robot):
-    from scipy.spatial.transform import Rotation
-
     rng = np.random.default_rng(3)
     for q in [robot.home, *rng.uniform(robot.lower * 0.8, robot.upper * 0.8, (3, 7))]:
         jac = robot.jacobian(q)
@@ -204,5 +202,6 @@ def test_jacobian_matches_finite_differences_of_fk(robot):
             dq[j] = 1e-4  # pybullet's FK is about float32-precise: a smaller step is noise
             tp, tm = robot.fk(q + dq), robot.fk(q - dq)
             num[:3, j] = (tp[:3, 3] - tm[:3, 3]) / 2e-4
-            num[3:, j] = Rotation.from_matrix(tp[:3, :3] @ tm[:3, :3].T).as_rotvec() / 2e-4
+            d = tp[:3, :3] @ tm[:3, :3].T  # a small rotation: its axis-angle vector from the skew part
+            num[3:, j] = np.array([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]]) / 2 / 2e-4
         assert np.max(np.abs(jac - num)) < 2e-3

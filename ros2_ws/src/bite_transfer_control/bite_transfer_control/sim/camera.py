@@ -26,11 +26,16 @@ value d in [0, 1] gives Z = f n / (f - (f - n) d) (``depth_from_buffer``); a pix
 nothing reads d = 1, i.e. Z = far.
 
 The default camera (``DEFAULT_CAMERA``) is a fixed external RGB-D camera like a RealSense D435's
-colour stream (640x480, fx = fy = 615 px, principal point at the image centre), on a post beside
-and behind the robot at the person's left, (0.15, -0.30, 0.70) m in ``base``, looking at
-(0.55, 0, 0.55): it sees the food on the fork near the home pose (tips at about
-(0.50, 0, 0.62), about 0.47 m away) and the person's face (mouth at (0.60, 0, 0.50), 0.58 m
-away, seen 34 deg off the face's normal and from 20 deg above).
+colour stream (640x480, fx = fy = 615 px, principal point at the image centre (319.5, 239.5),
+a 55 x 43 deg field of view), on a post beside and behind the robot at the person's left,
+(0.10, -0.36, 0.60) m in ``base``, looking at (0.55, 0, 0.56) with no roll.  It sees the food on
+the fork near the home pose (tips at about (0.50, 0, 0.62), 0.54 m away, pixel (283, 176)) and
+the person's face (mouth at (0.60, 0, 0.50), 0.62 m away, pixel (350, 296), seen 37 deg off the
+face's normal: 36 deg of yaw, 9 deg from above).  Why this low: the fork points at the mouth
+from 10 cm in front of the face and 12 cm above the mouth, so from a camera higher up (at
+(0.15, -0.30, 0.70)) the food's image lies on the temple by the eye and the landmark model's
+mouth lands 3.0-4.4 mm from the truth (three head poses); from here the food's image lies on the
+cap, above the brows, and the error is 1.1-2.5 mm (test_sim_camera.py).
 
 Units: m, px.  Poses are (4, 4) homogeneous transforms; ``T_base_camera`` is the optical
 frame in ``base``.
@@ -239,8 +244,8 @@ DEFAULT_HEIGHT = 480         # [px]
 DEFAULT_FOCAL = 615.0        # [px] fx = fy (D435 colour at 640x480): a 55 x 43 deg field of view
 DEFAULT_NEAR = 0.05          # [m]
 DEFAULT_FAR = 3.0            # [m]
-DEFAULT_CAMERA_POSITION = (0.15, -0.30, 0.70)  # [m] in base: beside and behind the robot, at the person's left
-DEFAULT_CAMERA_TARGET = (0.55, 0.0, 0.55)      # [m] in base: between the fork at home and the mouth
+DEFAULT_CAMERA_POSITION = (0.10, -0.36, 0.60)  # [m] in base: beside and behind the robot, at the person's left
+DEFAULT_CAMERA_TARGET = (0.55, 0.0, 0.56)      # [m] in base: between the fork at home and the mouth
 DEFAULT_T_BASE_CAMERA = look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET)
 
 DEFAULT_CAMERA = CameraModel(

@@ -28,7 +28,7 @@ Units: m, rad, s, N, N m, kg, m^3; poses are (4, 4) transforms in ``base``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 import pybullet as p
@@ -40,88 +40,12 @@ from bite_transfer_core.geometry.robot import PandaFork
 from bite_transfer_core.transforms import invert_transform, matrix_to_quat
 
 from bite_transfer_control.fake_arm import FakeArm, FakeArmParams, cross3
+from bite_transfer_control.sim.config import BiteEvent, Contact, Person, StepOutput, WorldParams
 from bite_transfer_control.sim.state import FoodSnapshot, SceneSnapshot
 
 HEAD_EXTENT = 0.22     # [m] the face slab's side
 HEAD_THICKNESS = 0.14  # [m] the slab's depth behind the face plane
 CONTACT_RANGE = 0.35   # [m] contacts are looked for only when the fork tips are this near the mouth
-
-
-@dataclass(frozen=True)
-class WorldParams:
-    """Limits and models of the simulated hardware (units in the comments)."""
-
-    max_linear_speed: float = 0.25    # [m/s] commanded fork_tip speed is clamped to this
-    max_angular_speed: float = 1.0    # [rad/s]
-    max_joint_speed: float = 1.5      # [rad/s]
-    fork_mass: float = 0.05           # [kg] fork + mount beyond the sensor
-    fork_com: tuple = (0.0, 0.004, 0.07)  # [m] its centre of mass in the sensor frame
-    food_density: float = 1000.0      # [kg/m^3]
-    force_bias: tuple = (0.35, -0.20, 0.55)       # [N]
-    torque_bias: tuple = (0.012, -0.008, 0.004)   # [N m]
-    force_noise: float = 0.02         # [N] standard deviation per axis
-    torque_noise: float = 0.0005      # [N m]
-    contact_stiffness: float = 400.0  # [N/m] the person's face, lips and mouth
-    lip_width: float = 0.012          # [m] the band around the mouth's rim that counts as lips
-    bite_depth: float = 0.005         # [m] food this far past the face plane, in the opening, can be bitten
-    bite_dwell: float = 0.5           # [s] the fork still this long before the person bites
-    still_speed: float = 0.005        # [m/s] "still": fork_tip speed below this ...
-    still_rate: float = 0.05          # [rad/s] ... and its angular speed below this
-    pull_force: float = 1.5           # [N] the bite's pull on the food, into the mouth
-    pull_duration: float = 0.3        # [s]
-    min_bite_volume: float = 1e-8     # [m^3] a bite that would take less is no bite
-
-
-@dataclass(frozen=True)
-class Person:
-    """The person: the mouth frame at rest (4, 4) in base, the elliptical-tube mouth, and a slow
-    head motion (amplitude (3,) [m] in base, period [s]; period 0 or amplitude 0: still)."""
-
-    T_base_mouth: np.ndarray
-    mouth: MouthModel
-    motion_amplitude: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    motion_period: float = 0.0
-
-    def mouth_pose(self, t: float, offset=None) -> np.ndarray:
-        """T_base_mouth (4, 4) at sim time t [s], moved by ``offset`` (3,) [m] (the jerk fault)."""
-        out = np.array(self.T_base_mouth, dtype=float)
-        if self.motion_period > 0:
-            out[:3, 3] += np.asarray(self.motion_amplitude) * math.sin(2 * math.pi * t / self.motion_period)
-        if offset is not None:
-            out[:3, 3] += np.asarray(offset, dtype=float)
-        return out
-
-
-@dataclass(frozen=True)
-class Contact:
-    """One contact: where (``lips``, ``mouth`` or ``head``), which body (``fork`` or ``food``),
-    the point (3,) [m, base], the force on the fork/food (3,) [N, base], the depth [m]."""
-
-    place: str
-    body: str
-    point: np.ndarray
-    force: np.ndarray
-    depth: float
-
-
-@dataclass(frozen=True)
-class BiteEvent:
-    """A bite: its index (from 1), sim time [s], volume taken and left [m^3]."""
-
-    index: int
-    stamp: float
-    volume_taken: float
-    volume_left: float
-
-
-@dataclass
-class StepOutput:
-    """What one step produced: the raw F/T reading (sensor frame), the contacts, a bite."""
-
-    force: np.ndarray
-    torque: np.ndarray
-    contacts: list[Contact]
-    bite: BiteEvent | None = None
 
 
 def _pose(t: np.ndarray) -> tuple[list, list]:
@@ -339,6 +263,15 @@ class SimWorld:
         return BiteEvent(self.bites, t, volume - left, left)
 
     # --- what others read ---------------------------------------------------------------
+    @property
+    def food_type(self) -> str:
+        return self._food_whole.food_type
+
+    @property
+    def initial_volume(self) -> float:
+        """[m^3] the whole food item (before its first bite)."""
+        return float(self._food_whole.volume)
+
     @property
     def T_base_food(self) -> np.ndarray | None:
         return None if self.food is None else self.T_base_fork @ self.T_fork_food

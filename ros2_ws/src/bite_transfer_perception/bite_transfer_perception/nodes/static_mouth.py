@@ -15,11 +15,8 @@ a deadline (the mouth stream's staleness matters) are compatible.
 
 from __future__ import annotations
 
-import sys
-
-import rclpy
-import rclpy.exceptions
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.main import run_node
 from bite_transfer_msgs.msg import MouthState
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -54,25 +51,7 @@ class StaticMouthPublisher(Node):
 
 
 def main(args=None) -> None:
-    argv = sys.argv[1:] if args is None else list(args)
-    if argv[:1] == ["--print-config"]:
-        print(config_yaml(), end="")
-        return
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = StaticMouthPublisher()
-        rclpy.spin(node)
-    except KeyboardInterrupt:
-        pass
-    except (ValueError, rclpy.exceptions.InvalidParameterValueException,
-            rclpy.exceptions.InvalidParameterTypeException) as exc:
-        print(f"{NODE_NAME}: invalid parameter: {exc}", flush=True)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(StaticMouthPublisher, NODE_NAME, config_yaml, args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,1 @@
+"""The control package's nodes (thin shells over the library)."""

@@ -1,0 +1,1 @@
+"""ROS conversions and publishers of the control nodes."""

@@ -1,0 +1,131 @@
+"""The fake hardware's topics: the publishers and the messages they carry (the loop's sink).
+
+Topic names and types are those of ARCHITECTURE.md "Node graph": what a Panda driver, an ATI
+driver and a RealSense driver publish, plus the ``/sim/*`` ground truth.  QoS per stream:
+sensor data (F/T, joint states, pose) best effort with a small depth (the images come from
+ros/camera_publisher.py), the F/T stream
+offers a deadline (its staleness matters: 5 periods); the ground-truth food geometry is
+latched (transient local, depth 1); bites are reliable with history.
+
+Called from the physics and camera threads (rclpy publishers are thread-safe).
+"""
+
+from __future__ import annotations
+
+from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAME, FORK_FRAME, FT_FRAME
+from bite_transfer_core.ros import messages
+from bite_transfer_core.ros.time import split_seconds
+from bite_transfer_msgs.msg import BiteEvent, FoodGeometry, MouthState
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+
+def stamp_msg(t: float) -> Time:
+    sec, nsec = split_seconds(t)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def sensor_qos(depth: int = 5, deadline: float | None = None) -> QoSProfile:
+    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    if deadline is not None:
+        qos.deadline = Duration(seconds=deadline)
+    return qos
+
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EVENTS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+def food_msg(world, stamp: float) -> FoodGeometry:
+    """The food on the fork now (ground truth; all eaten: no mesh, volume 0)."""
+    msg = FoodGeometry()
+    msg.header.stamp = stamp_msg(stamp)
+    if world.food is None:
+        msg.header.frame_id = FORK_FRAME
+        msg.food_type = world.food_type
+        return msg
+    return messages.fill_food_geometry(msg, world.food, world.T_fork_food, msg.header.stamp,
+                                       mass=world.params.food_density * float(world.food.volume))
+
+
+class FakeHardwarePublishers:
+    """Every publisher of the fake hardware; implements the loop's ``Sink``."""
+
+    def __init__(self, node, config):
+        self.node = node
+        self.config = config
+        ft_period = 1.0 / config.rates.ft
+        self.ft_pub = node.create_publisher(WrenchStamped, "/ft_sensor/raw", sensor_qos(10, 5 * ft_period))
+        self.joint_pub = node.create_publisher(JointState, "/joint_states", sensor_qos())
+        self.pose_pub = node.create_publisher(PoseStamped, "/ee_pose", sensor_qos())
+        self.mouth_pub = node.create_publisher(MouthState, "/sim/mouth_state", sensor_qos(2))
+        self.food_pub = node.create_publisher(FoodGeometry, "/sim/food_geometry", LATCHED)
+        self.bite_pub = node.create_publisher(BiteEvent, "/sim/bite", EVENTS)
+        self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10)) \
+            if config.rates.use_sim_time else None
+        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self.camera_process = None  # a ros.camera_publisher.CameraProcess when the camera is on
+        self.initial_volume = 0.0
+
+    # --- Sink ---------------------------------------------------------------------------
+    def ft(self, stamp: float, force, torque) -> None:
+        msg = WrenchStamped()
+        msg.header.stamp = stamp_msg(stamp)
+        msg.header.frame_id = FT_FRAME
+        w = msg.wrench
+        w.force.x, w.force.y, w.force.z = float(force[0]), float(force[1]), float(force[2])
+        w.torque.x, w.torque.y, w.torque.z = float(torque[0]), float(torque[1]), float(torque[2])
+        self.ft_pub.publish(msg)
+
+    def state(self, stamp: float, world) -> None:
+        st = stamp_msg(stamp)
+        js = JointState()
+        js.header.stamp = st
+        js.name = list(ARM_JOINT_NAMES)
+        js.position = world.arm.q.tolist()
+        js.velocity = world.arm.qd.tolist()
+        self.joint_pub.publish(js)
+        pose = PoseStamped()
+        pose.header.stamp = st
+        pose.header.frame_id = BASE_FRAME
+        pose.pose = messages.pose_msg(world.T_base_fork)
+        self.pose_pub.publish(pose)
+
+    def mouth(self, stamp: float, world) -> None:
+        self.mouth_pub.publish(messages.fill_mouth_state(MouthState(), world.person.mouth, world.T_base_mouth,
+                                                         stamp_msg(stamp)))
+
+    def food(self, stamp: float, world) -> None:
+        self.food_pub.publish(food_msg(world, stamp))
+
+    def bite(self, stamp: float, event, world) -> None:
+        msg = BiteEvent()
+        msg.header.stamp = stamp_msg(stamp)
+        msg.header.frame_id = BASE_FRAME
+        msg.index = int(event.index)
+        msg.food_type = world.food_type
+        msg.volume_taken = float(event.volume_taken)
+        msg.volume_left = float(event.volume_left)
+        msg.volume_initial = float(world.initial_volume)
+        self.bite_pub.publish(msg)
+
+    def clock(self, stamp: float) -> None:
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=stamp_msg(stamp)))
+
+    def camera(self, stamp: float, snapshot) -> None:
+        if self.camera_process is not None:
+            self.camera_process.offer(stamp, snapshot)
+
+    def diagnostics(self, stamp: float, counters: dict) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp_msg(stamp)
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="fake_hardware", hardware_id="pybullet",
+                                  message="simulating")
+        extra = self.camera_process.stats() if self.camera_process is not None else {}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in {**counters, **extra}.items()]
+        msg.status = [status]
+        self.diag_pub.publish(msg)
