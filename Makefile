@@ -77,7 +77,8 @@ bench: setup
 	$(ENV) && python -m bite_transfer_planner.bench.sampling && python -m bite_transfer_planner.bench.comfort \
 	  && python -m bite_transfer_planner.bench.plan && python -m bite_transfer_planner.ros.bench_service --reference \
 	  && bite-transfer plan --food carrot --preset vertical --method ce --seed 0 --json $(BENCH_PLAN) \
-	  && python -m bite_transfer_control.bench_control --plan $(BENCH_PLAN)
+	  && python -m bite_transfer_control.bench_control --plan $(BENCH_PLAN) \
+	  && python -m bite_transfer_control.ros.bench_fake_hardware --seconds 10
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log

@@ -26,6 +26,8 @@ import traceback
 import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from bite_transfer_control.sim.loop import RateMeter
+
 CAMERA_NODE_NAME = "fake_hardware_camera"
 # Images are reliable, as the RealSense driver's default: a 640x480 frame (0.9-1.2 MB) exceeds Fast
 # DDS's shared-memory segment and goes over UDP in fragments, and best effort then loses most frames
@@ -119,6 +121,7 @@ class CameraProcess:
         self.render_time = self.publish_time = 0.0  # [s] of the last frame, in the child
         self._proc = self._conn = None
         self._reader = None
+        self.rates_seen = RateMeter()
 
     def start(self) -> None:
         parent, child = self._ctx.Pipe()
@@ -163,6 +166,7 @@ class CameraProcess:
                 break
             if kind == "done":
                 self.rendered += 1
+                self.rates_seen.tick("camera")
                 self.render_time, self.publish_time = value
             else:
                 self.failed += 1
@@ -178,7 +182,8 @@ class CameraProcess:
                 self._on_error(str(exc))
 
     def stats(self) -> dict:
-        return {"camera frames rendered": self.rendered, "camera frames skipped (busy)": self.skipped,
+        return {**self.rates_seen.report(), "camera frames rendered": self.rendered,
+                "camera frames skipped (busy)": self.skipped,
                 "camera failures": self.failed, "camera restarts": self.restarts,
                 "camera render time [ms]": round(self.render_time * 1e3, 1),
                 "camera publish time [ms]": round(self.publish_time * 1e3, 1)}

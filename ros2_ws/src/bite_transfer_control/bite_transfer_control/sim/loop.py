@@ -55,6 +55,33 @@ class Sink(Protocol):
     def diagnostics(self, stamp: float, counters: dict) -> None: ...
 
 
+class RateMeter:
+    """Wall times of a stream's messages; ``report()`` gives the median and 1st percentile of the
+    per-interval rates [Hz] since the last report (what a subscriber with no delay would see)."""
+
+    def __init__(self):
+        self._times: dict[str, list[float]] = {}
+        self._lock = threading.Lock()
+
+    def tick(self, name: str) -> None:
+        t = time.monotonic()
+        with self._lock:
+            self._times.setdefault(name, []).append(t)
+
+    def report(self) -> dict:
+        with self._lock:
+            times, self._times = self._times, {k: v[-1:] for k, v in self._times.items()}
+        out = {}
+        for name, ts in sorted(times.items()):
+            d = np.diff(ts)
+            d = d[d > 0]
+            if len(d):
+                rate = 1.0 / d
+                out[f"{name} rate median [Hz]"] = round(float(np.median(rate)), 1)
+                out[f"{name} rate p1 [Hz]"] = round(float(np.percentile(rate, 1)), 1)
+        return out
+
+
 @dataclass
 class Counters:
     steps: int = 0
@@ -83,6 +110,7 @@ class SimLoop:
         self._on_error = on_error
         self.errors = 0
         self.max_lag = 0.0  # [s] the most the loop was behind real time since the last diagnostics
+        self.rates_seen = RateMeter()
         self.dt = 1.0 / rates.physics
         self.counters = Counters()
         self.faults = Faults()
@@ -235,6 +263,7 @@ class SimLoop:
         self._release_delayed()
         if every["state"] and k % every["state"] == 0:
             sink.state(now, w)
+            self.rates_seen.tick("joint_states")
         if every["mouth"] and k % every["mouth"] == 0:
             sink.mouth(now, w)
         if every["camera"] and k % every["camera"] == 0:
@@ -265,12 +294,14 @@ class SimLoop:
         else:
             self._release_delayed(flush=True)
             self._sink.ft(now, force, torque)
+            self.rates_seen.tick("ft")
 
     def _release_delayed(self, flush: bool = False) -> None:
         wall = time.monotonic()
         while self._delayed and (flush or self._delayed[0][0] <= wall):
             _, stamp, force, torque = self._delayed.popleft()
             self._sink.ft(stamp, force, torque)
+            self.rates_seen.tick("ft")
 
     def _camera(self, now: float, t: float) -> None:
         if self.rates.real_time_factor == 0:  # lockstep: wait for the previous frame
@@ -284,7 +315,8 @@ class SimLoop:
     def diagnostics(self) -> dict:
         c = self.counters
         lag, self.max_lag = self.max_lag, 0.0
-        return {"steps": c.steps, "overruns": c.overruns, "max lag [ms]": round(lag * 1e3, 1),
+        return {**self.rates_seen.report(), "steps": c.steps, "overruns": c.overruns,
+                "max lag [ms]": round(lag * 1e3, 1),
                 "commands accepted": c.commands,
                 "commands dropped (not finite)": c.dropped_nan, "commands dropped (stale)": c.dropped_stale,
                 "commands dropped (frame)": c.dropped_frame, "camera frames dropped (fault)": c.camera_dropped,
