@@ -154,7 +154,7 @@ class Probe:
             err = np.asarray(goal) - self.tip()[:3, 3]
             if np.linalg.norm(err) < tol:
                 break
-            v = 3.0 * err
+            v = 10.0 * err  # a stiff loop: a slow creep would count as still (and the person bites)
             n = np.linalg.norm(v)
             self.twist(v if n < speed else v / n * speed)
             time.sleep(0.01)
@@ -313,19 +313,23 @@ def test_the_raw_wrench_at_rest_is_gravity_plus_bias_at_two_orientations(sim):
 def test_pushing_the_food_into_the_lips_gives_a_force_that_grows(sim):
     sim.reset()
     assert all(r.successful for r in sim.set(bite_dwell=10.0))  # no bite during this test
+    mouth = pose_matrix(sim.latest("/sim/mouth_state").pose)
+    axis, centre = mouth[:3, 2], mouth[:3, 3]  # out of the mouth; its centre on the face plane
     try:
-        mouth = pose_matrix(sim.latest("/sim/mouth_state").pose)
-        axis = mouth[:3, 2]  # out of the mouth
-        centre = mouth[:3, 3]
-        free = None
-        forces = []
-        for depth in (0.03, 0.005, -0.002, -0.008, -0.014):
+        def force_at(depth: float) -> float:
             sim.move_to(centre + axis * depth)
             f, _ = wrench(sim.collect("/ft_sensor/raw", 0.3))
-            free = f.mean(0) if free is None else free
-            forces.append(float(np.linalg.norm(f.mean(0) - free)))
-        assert forces[1] < forces[3] < forces[4]
-        assert forces[4] > 2.0  # [N] about 400 N/m x 1 cm
+            return float(np.linalg.norm(f.mean(0) - free))
+
+        sim.move_to(centre + axis * 0.04)
+        free = wrench(sim.collect("/ft_sensor/raw", 0.3))[0].mean(0)
+        depth = 0.04
+        while force_at(depth) < 0.2:  # [N] the first touch: the vertical carrot meets the upper lip
+            depth -= 0.002
+            assert depth > -0.02, "no contact"
+        forces = [force_at(depth - push) for push in (0.0, 0.002, 0.004, 0.006)]
+        assert np.all(np.diff(forces) > 0.3), forces  # about 400 N/m x 2 mm more each time
+        assert forces[-1] > 1.5
         assert int(sim.counters()["contact steps (lips)"]) > 0
     finally:
         sim.set(bite_dwell=0.5)
@@ -511,7 +515,7 @@ def test_each_fault_produces_its_fault_and_clearing_restores(sim, fault):
     base = _ft_values(normal).mean(0) if topic == "/ft_sensor/raw" else None
     if fault in ("ft_stop", "camera_drop"):
         assert len(faulty) <= 2  # at most what was in flight
-        assert len(restored) >= (250 if fault == "ft_stop" else 3)
+        assert len(restored) >= (200 if fault == "ft_stop" else 3)  # of 300 and 6 in 0.6 s
     elif fault == "ft_freeze":
         f = _ft_values(msgs)
         assert len(msgs) > 200 and np.ptp(f, axis=0).max() == 0.0

@@ -5,8 +5,8 @@ person who bites, on one PyBullet client owned by one thread.
   linear and angular speed limits and tracked through the Jacobian (damped least squares,
   joint-speed scaling, joint limits); the joints integrate at the fixed step.
 * **Contacts**: the fork (three boxes: tines, neck, handle) and the food (its convex hull)
-  against the person's head, a static concave mesh: the face slab with the elliptical-tube
-  mouth cut out (``MouthModel.obstacle_mesh``, the planner's mouth model).  PyBullet's
+  against the person's head: the face slab with the planner's elliptical-tube mouth cut out
+  (the model of ``MouthModel.obstacle_mesh``), built of convex pieces (:func:`head_pieces`).  PyBullet's
   ``getClosestPoints`` gives the deepest penetration d and the normal n of each pair; the
   person pushes back with a penalty force k d n at that point (k = ``contact_stiffness``).
   Each contact is named by where it is: ``lips`` (within ``lip_width`` of the mouth's rim on
@@ -16,7 +16,7 @@ person who bites, on one PyBullet client owned by one thread.
   bite) carried to the fork tips.
 * **Person**: the head at a pose that may move slowly (``motion_amplitude`` [m, base] x
   sin(2 pi t / ``motion_period``)), plus an offset (a fault: the head jerks).  The person bites
-  when part of the food is past the face plane inside the mouth opening by ``bite_depth`` and
+  when the food is past the face plane by ``bite_depth``, through the mouth's opening, and
   the fork has been still (below ``still_speed`` / ``still_rate``) for ``bite_dwell``: the part
   of the food inside the mouth is cut off (``bite_transfer_core.geometry.cut.bite``), the
   sensor sees a pull into the mouth (``pull_force`` for ``pull_duration``, half a sine), and
@@ -46,6 +46,38 @@ from bite_transfer_control.sim.state import FoodSnapshot, SceneSnapshot
 HEAD_EXTENT = 0.22     # [m] the face slab's side
 HEAD_THICKNESS = 0.14  # [m] the slab's depth behind the face plane
 CONTACT_RANGE = 0.35   # [m] contacts are looked for only when the fork tips are this near the mouth
+HEAD_SEGMENTS = 24     # chords of the mouth's opening in the head's convex pieces (0.2 mm sagitta)
+
+
+def head_pieces(mouth: MouthModel, extent: float, thickness: float, segments: int = HEAD_SEGMENTS) -> list[np.ndarray]:
+    """The person's head as convex pieces (vertex arrays (8 or 10, 3) [m], mouth frame): the face
+    slab (x, y in [-extent/2, extent/2], z in [-thickness, 0]) with the mouth's opening cut out,
+    as ``segments`` prisms each between one chord of the opening and the slab's edge (a wedge of
+    the square beyond a chord is convex), and the mouth's back wall (the opening's prism from
+    z = -depth to -thickness).  Convex pieces give PyBullet volumetric penetration depths; a
+    concave triangle mesh gives at most the penetrating body's own thickness."""
+    a, b = mouth.semi_axes
+    ang = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
+    rim = np.column_stack([a * np.cos(ang), b * np.sin(ang)])
+    half = extent / 2.0
+
+    def to_edge(d: np.ndarray) -> np.ndarray:  # where the ray from the centre along d leaves the square
+        return d * (half / np.max(np.abs(d)))
+
+    corners = np.array([[half, half], [-half, half], [-half, -half], [half, -half]])
+    corner_ang = np.arctan2(corners[:, 1], corners[:, 0]) % (2 * math.pi)
+    out = []
+    for k in range(segments):
+        p0, p1 = rim[k], rim[(k + 1) % segments]
+        a0, a1 = math.atan2(p0[1], p0[0]) % (2 * math.pi), math.atan2(p1[1], p1[0]) % (2 * math.pi)
+        span = (a1 - a0) % (2 * math.pi)
+        inside = [c for c, ca in zip(corners, corner_ang) if 0 < (ca - a0) % (2 * math.pi) < span]
+        poly = np.array([p0, to_edge(p0), *inside, to_edge(p1), p1])
+        out.append(np.concatenate([np.column_stack([poly, np.zeros(len(poly))]),
+                                   np.column_stack([poly, np.full(len(poly), -thickness)])]))
+    out.append(np.concatenate([np.column_stack([rim, np.full(segments, -mouth.depth)]),
+                               np.column_stack([rim, np.full(segments, -thickness)])]))
+    return out
 
 
 def _pose(t: np.ndarray) -> tuple[list, list]:
@@ -100,11 +132,17 @@ class SimWorld:
     def _make_head_body(self, mouth: MouthModel) -> int:
         if self._head_body is not None:
             p.removeBody(self._head_body, physicsClientId=self.client)
-        mesh = mouth.obstacle_mesh(extent=HEAD_EXTENT, thickness=max(HEAD_THICKNESS, mouth.depth + 0.02))
-        shape = p.createCollisionShape(p.GEOM_MESH, vertices=mesh.vertices.tolist(),
-                                       indices=mesh.faces.reshape(-1).tolist(),
-                                       flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self.client)
-        return p.createMultiBody(0.0, shape, physicsClientId=self.client)
+        pieces = head_pieces(mouth, HEAD_EXTENT, max(HEAD_THICKNESS, mouth.depth + 0.02))
+        cid = self.client
+        shapes = [p.createCollisionShape(p.GEOM_MESH, vertices=v.tolist(), physicsClientId=cid) for v in pieces]
+        n = len(shapes) - 1  # one body: the first piece is its base, the others fixed links at its origin
+        return p.createMultiBody(0.0, shapes[0], linkMasses=[0.0] * n, linkCollisionShapeIndices=shapes[1:],
+                                 linkVisualShapeIndices=[-1] * n, linkPositions=[[0.0, 0.0, 0.0]] * n,
+                                 linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+                                 linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
+                                 linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+                                 linkParentIndices=[0] * n, linkJointTypes=[p.JOINT_FIXED] * n,
+                                 linkJointAxis=[[0.0, 0.0, 1.0]] * n, physicsClientId=cid)
 
     # --- state changes (the owner's thread only) ----------------------------------------
     def reset(self) -> None:
@@ -243,8 +281,13 @@ class SimWorld:
         lin, ang = float(np.linalg.norm(twist[:3])), float(np.linalg.norm(twist[3:]))
         t_mouth_food = invert_transform(self.T_base_mouth) @ t_base_food
         v = self.food.vertices @ t_mouth_food[:3, :3].T + t_mouth_food[:3, 3]
-        inside = self.person.mouth.inside_ellipse(v[:, :2]) & (v[:, 2] < -prm.bite_depth)
-        if not inside.any() or lin > prm.still_speed or ang > prm.still_rate:
+        # past the face plane by bite_depth, through the opening (the centroid or a vertex behind
+        # the face plane inside the ellipse: a coarse mesh may have no vertex inside it)
+        mouth = self.person.mouth
+        deep = bool(np.any(v[:, 2] < -prm.bite_depth))
+        through = bool(mouth.inside_ellipse(t_mouth_food[:2, 3])) or bool(
+            np.any(mouth.inside_ellipse(v[:, :2]) & (v[:, 2] < 0.0)))
+        if not (deep and through) or lin > prm.still_speed or ang > prm.still_rate:
             self._still_since = None
             return None
         if self._still_since is None:
