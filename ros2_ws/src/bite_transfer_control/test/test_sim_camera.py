@@ -49,7 +49,9 @@ def renderer():
 
 
 def _mediapipe():
-    return pytest.importorskip("mediapipe", reason="mediapipe 0.10.14 (the landmark model) is not installed")
+    import mediapipe  # requirements-nodeps.txt: a missing landmark model fails these tests, never skips them
+
+    return mediapipe
 
 
 @pytest.fixture(scope="module")
