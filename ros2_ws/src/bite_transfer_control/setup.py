@@ -23,6 +23,8 @@ setup(
     entry_points={
         "console_scripts": [
             "fake_hardware = bite_transfer_control.nodes.fake_hardware:main",
+            # benchmark (prints figures): bite-transfer run bite_transfer_control bench_fake_hardware
+            "bench_fake_hardware = bite_transfer_control.ros.bench_fake_hardware:main",
         ],
     },
 )
