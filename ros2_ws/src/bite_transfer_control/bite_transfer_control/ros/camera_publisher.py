@@ -26,7 +26,7 @@ import traceback
 import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from bite_transfer_control.sim.loop import RateMeter
+from bite_transfer_control.rates import RateMeter
 
 CAMERA_NODE_NAME = "fake_hardware_camera"
 # Images are reliable, as the RealSense driver's default: a 640x480 frame (0.9-1.2 MB) exceeds Fast

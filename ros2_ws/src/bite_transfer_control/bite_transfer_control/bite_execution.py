@@ -1,0 +1,178 @@
+"""One bite's execution (node-free): the trajectory follower (follower.py, paper Appendix C
+"Trajectory Following" and "Facial Keypoint Visual Servoing") plus the checks that stop it, and
+the retreat along the mouth axis afterwards.
+
+:func:`check_plan` refuses a plan before anything moves (no waypoints, NaN or non-rigid poses,
+a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fork now).
+:class:`BiteExecution` is ticked by the node at its control rate with what it last heard:
+
+* the fork pose (/ee_pose) and the mouth pose (/mouth_state): the path's waypoints are fork_tip
+  poses relative to the mouth the plan was made for, re-anchored to the latest mouth every tick;
+* the watchdog's level and age: a FAULT, or a status older than ``watchdog_timeout`` (the
+  watchdog died), ends the bite ABORTED_WATCHDOG;
+* the mouth: no detected mouth for longer than ``mouth_timeout`` -> MOUTH_LOST;
+* the compensated force: above ``max_force``, or none for ``force_timeout`` -> ABORTED_FORCE;
+* a cancel request -> CANCELED.
+
+Every end is a zero twist on that same tick ("stop the arm at once").  After SUCCEEDED, with a
+retract distance, the fork backs out along the mouth's +z (out of the mouth) at the follower's
+speed bound, then the goal ends.  Units: m, rad, s, N; twists (6,) in base.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from bite_transfer_core.transforms import invert_transform, rotation_angle, validate_transforms
+
+from bite_transfer_control.follower import FollowerParams, TrajectoryFollower
+
+
+class Outcome(IntEnum):
+    """Equal to bite_transfer_msgs/action/ExecuteBite Result constants."""
+
+    SUCCEEDED = 0
+    ABORTED_FORCE = 1
+    ABORTED_WATCHDOG = 2
+    MOUTH_LOST = 3
+    CANCELED = 4
+    INVALID = 5
+
+    def __str__(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True)
+class ExecutionLimits:
+    """What ends a bite early (units in the comments)."""
+
+    max_force: float = 3.0            # [N] compensated force above this: ABORTED_FORCE
+    watchdog_timeout: float = 0.05    # [s] no watchdog status for this long: ABORTED_WATCHDOG
+    mouth_timeout: float = 0.5        # [s] the mouth lost (or silent) this long: MOUTH_LOST
+    force_timeout: float = 0.1        # [s] no compensated force this long: ABORTED_FORCE (moving blind)
+    start_tolerance: float = 0.03     # [m] the plan's first pose this near the fork now
+    start_angle_tolerance: float = 0.3  # [rad]
+    retract_speed: float = 0.05       # [m/s]
+
+    def __post_init__(self):
+        for name, v in self.__dict__.items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One control tick's answer: the twist (6,) to command, an outcome when the bite ended, its
+    message, progress in [0, 1], distance to the goal [m], the phase ("follow", "retract", "done")."""
+
+    twist: np.ndarray
+    outcome: Outcome | None
+    message: str
+    progress: float
+    distance_to_goal: float
+    phase: str
+
+
+ZERO = np.zeros(6)
+
+
+def check_plan(T_base_fork_plan, T_base_mouth_plan, T_base_fork_now, limits: ExecutionLimits) -> np.ndarray:
+    """The plan's fork_tip waypoints (L, 4, 4) in the frame of the mouth it was made for
+    (T_base_mouth_plan (4, 4)); ValueError with the reason when it must be refused."""
+    if T_base_fork_plan is None or len(T_base_fork_plan) == 0:
+        raise ValueError("plan.fork_poses: no waypoints")
+    poses = validate_transforms(np.asarray(T_base_fork_plan, dtype=float), "plan.fork_poses", allow_empty=False)
+    mouth = validate_transforms(np.asarray(T_base_mouth_plan, dtype=float), "mouth.pose")
+    now = validate_transforms(np.asarray(T_base_fork_now, dtype=float), "fork pose")
+    gap = float(np.linalg.norm(poses[0, :3, 3] - now[:3, 3]))
+    ang = float(rotation_angle(poses[0, :3, :3], now[:3, :3]))
+    if gap > limits.start_tolerance or ang > limits.start_angle_tolerance:
+        raise ValueError(f"plan.fork_poses[0]: {gap * 1e3:.0f} mm and {ang:.2f} rad from the fork now "
+                         f"(tolerance {limits.start_tolerance * 1e3:.0f} mm, {limits.start_angle_tolerance:.2f} rad)")
+    return invert_transform(mouth) @ poses
+
+
+class BiteExecution:
+    """Follow ``T_mouth_fork`` (L, 4, 4), then retract ``retract_distance`` [m] (0: none)."""
+
+    def __init__(self, T_mouth_fork, params: FollowerParams, limits: ExecutionLimits, retract_distance: float = 0.0):
+        if not (math.isfinite(retract_distance) and 0.0 <= retract_distance <= 0.3):
+            raise ValueError(f"retract_distance: must be in [0, 0.3] m, got {retract_distance!r}")
+        self.follower = TrajectoryFollower(T_mouth_fork, params) if len(T_mouth_fork) else None
+        self.params, self.limits = params, limits
+        self.retract_distance = float(retract_distance)
+        self.phase = "follow" if self.follower is not None else "retract"
+        self._retract_from: np.ndarray | None = None  # the fork in the mouth frame when the retreat began
+        self.final_distance = math.nan
+        self.outcome: Outcome | None = None
+
+    def _end(self, outcome: Outcome, message: str, distance: float = math.nan) -> Tick:
+        self.outcome, self.phase = outcome, "done"
+        if math.isfinite(distance):
+            self.final_distance = distance
+        return Tick(ZERO.copy(), outcome, message, self._progress(), self.final_distance, "done")
+
+    def _progress(self) -> float:
+        if self.follower is None:
+            return 1.0
+        end = self.follower.duration
+        return min(1.0, self.follower.s / end) if end > 0 else 1.0
+
+    def tick(self, T_base_fork, T_base_mouth, dt: float, *, mouth_lost_for: float, watchdog_fault: bool,
+             watchdog_age: float, force: float, force_age: float, cancel: bool = False) -> Tick:
+        """The command for this tick (see the module docstring for the checks, in this order):
+        T_base_mouth is the latest detected mouth, ``mouth_lost_for`` [s] the time since it came
+        (0 while it comes), ages [s] since the last watchdog status and compensated force."""
+        lim = self.limits
+        if self.outcome is not None:
+            return Tick(ZERO.copy(), self.outcome, "", self._progress(), self.final_distance, "done")
+        if cancel:
+            return self._end(Outcome.CANCELED, "cancelled")
+        if watchdog_fault:
+            return self._end(Outcome.ABORTED_WATCHDOG, "watchdog FAULT")
+        if not watchdog_age <= lim.watchdog_timeout:
+            return self._end(Outcome.ABORTED_WATCHDOG, f"no watchdog status for {watchdog_age * 1e3:.0f} ms "
+                                                       f"(limit {lim.watchdog_timeout * 1e3:.0f} ms)")
+        if not (math.isfinite(force) and force <= lim.max_force):
+            return self._end(Outcome.ABORTED_FORCE, f"force {force:.2f} N over the limit {lim.max_force:g} N")
+        if not force_age <= lim.force_timeout:
+            return self._end(Outcome.ABORTED_FORCE, f"no compensated force for {force_age * 1e3:.0f} ms "
+                                                    "(moving blind)")
+        if not mouth_lost_for <= lim.mouth_timeout:
+            return self._end(Outcome.MOUTH_LOST, f"mouth lost for {mouth_lost_for:.2f} s "
+                                                 f"(limit {lim.mouth_timeout:g} s)")
+        if self.phase == "follow":
+            cmd = self.follower.step(T_base_fork, T_base_mouth, dt)
+            if not cmd.done:
+                return Tick(cmd.twist, None, "", cmd.progress, cmd.distance_to_goal, "follow")
+            self.final_distance = cmd.distance_to_goal
+            if self.retract_distance <= 0:
+                return self._end(Outcome.SUCCEEDED, f"at the goal ({cmd.distance_to_goal * 1e3:.1f} mm)")
+            self.phase = "retract"
+        return self._retract(T_base_fork, T_base_mouth, dt)
+
+    def _retract(self, T_base_fork, T_base_mouth, dt: float) -> Tick:
+        t_mouth_fork = invert_transform(T_base_mouth) @ np.asarray(T_base_fork, dtype=float)
+        if self._retract_from is None:
+            self._retract_from = t_mouth_fork.copy()
+        goal = self._retract_from.copy()
+        goal[2, 3] += self.retract_distance  # straight out along the mouth axis, orientation kept
+        err = T_base_mouth[:3, :3] @ (goal[:3, 3] - t_mouth_fork[:3, 3])
+        gap = float(np.linalg.norm(err))
+        if gap <= self.params.goal_tolerance:
+            return self._end(Outcome.SUCCEEDED, f"at the goal ({self.final_distance * 1e3:.1f} mm), then backed "
+                                                f"out {self.retract_distance * 1e3:.0f} mm" if
+                             math.isfinite(self.final_distance) else
+                             f"backed out {self.retract_distance * 1e3:.0f} mm")
+        v = self.params.kp_linear * err + T_base_mouth[:3, 2] * self.limits.retract_speed * min(1.0, gap / 0.01)
+        speed = float(np.linalg.norm(v))
+        cap = min(self.limits.retract_speed, self.params.max_linear_speed * 2, gap / dt)
+        if speed > cap:
+            v *= cap / speed
+        r_err = goal[:3, :3] @ t_mouth_fork[:3, :3].T
+        w = T_base_mouth[:3, :3] @ (self.params.kp_angular * 0.5 * np.array(
+            [r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]]))
+        return Tick(np.concatenate([v, w]), None, "", 1.0, gap, "retract")

@@ -1,0 +1,223 @@
+"""trajectory_follower: the /execute_bite action (ExecuteBite) follows a BitePlan at bounded speed,
+re-anchored to the latest /mouth_state (visual servoing), and stops the arm at once on cancel, a
+watchdog FAULT or silence, a lost mouth, or a force over the hard limit.
+
+    bite-transfer run bite_transfer_control trajectory_follower [--ros-args --params-file F.yaml]
+    python -m bite_transfer_control.nodes.trajectory_follower --print-config
+
+In: /ee_pose, /mouth_state, /watchdog/status, /ft_sensor/compensated.  Out: /cmd_twist_nominal
+(TwistStamped, fork_tip twist in base, at ``rate`` while a bite runs; the admittance controller
+turns it into /cmd_twist), /transfer_active (std_msgs/Bool, latched: the watchdog then watches
+the mouth), /diagnostics (the loop's achieved rate).  The logic is bite_execution.py; this node
+converts messages.  The action runs as a coroutine on the one executor thread: the control
+timer ends it by completing a future, so nothing blocks the subscriptions.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from bite_transfer_core.frames import BASE_FRAMES
+from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.transforms import pose_to_matrix
+from bite_transfer_msgs.action import ExecuteBite
+from bite_transfer_msgs.msg import MouthState
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
+from std_msgs.msg import Bool
+
+from bite_transfer_control import trajectory_follower_params as tp
+from bite_transfer_control.bite_execution import BiteExecution, Outcome, check_plan
+from bite_transfer_control.rates import RateMeter
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def pose_matrices(poses) -> np.ndarray:
+    """geometry_msgs/Pose list -> (L, 4, 4) (quaternions normalised; NaN stays NaN for the check)."""
+    if len(poses) == 0:
+        return np.zeros((0, 4, 4))
+    pos = np.array([[p.position.x, p.position.y, p.position.z] for p in poses], dtype=float)
+    quat = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w] for p in poses])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    return pose_to_matrix(pos, quat)
+
+
+class TrajectoryFollowerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(tp.NODE_NAME, **kwargs)
+        values = ros_params.declare(self, tp.SCHEMA)
+        self.params, self.limits = tp.build(values)
+        self.add_on_set_parameters_callback(ros_params.on_set_callback(self, tp.SCHEMA, tp.build))
+        self.add_post_set_parameters_callback(lambda _p: self._reload())
+        self.rate = values["rate"]
+        self._fork = self._mouth = None  # (T (4, 4), monotonic time)
+        self._mouth_seen = -math.inf     # last detected mouth [monotonic s]
+        self._watchdog = (False, -math.inf)  # (fault, monotonic time)
+        self._force = (math.nan, -math.inf)
+        self._active = None  # (goal_handle, BiteExecution, Future)
+        self._last_tick = None
+        self._last_feedback = 0.0
+        self.loop_rate = RateMeter()
+        sensor = qos_profile_sensor_data
+        self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, sensor)
+        self.create_subscription(MouthState, "/mouth_state", self._on_mouth, sensor)
+        self.create_subscription(DiagnosticArray, "/watchdog/status", self._on_watchdog, sensor)
+        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, sensor)
+        self.nominal_pub = self.create_publisher(TwistStamped, "/cmd_twist_nominal", QoSProfile(depth=10))
+        self.active_pub = self.create_publisher(Bool, "/transfer_active", LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self.active_pub.publish(Bool(data=False))
+        self._server = ActionServer(self, ExecuteBite, "/execute_bite", self._execute,
+                                    goal_callback=self._on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT)
+        self.create_timer(1.0 / self.rate, self._tick)
+        self.create_timer(1.0, self._diagnostics)
+
+    def _reload(self) -> None:
+        self.params, self.limits = tp.build(ros_params.current_values(self, tp.SCHEMA))
+
+    # --- inputs -------------------------------------------------------------------------
+    def _on_pose(self, msg: PoseStamped) -> None:
+        if msg.header.frame_id in BASE_FRAMES:
+            self._fork = (pose_matrices([msg.pose])[0], time.monotonic())
+
+    def _on_mouth(self, msg: MouthState) -> None:
+        t = pose_matrices([msg.pose])[0]
+        if msg.detected and msg.header.frame_id in BASE_FRAMES and np.all(np.isfinite(t)):
+            now = time.monotonic()
+            self._mouth, self._mouth_seen = (t, now), now
+
+    def _on_watchdog(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "watchdog":
+                self._watchdog = (st.level == DiagnosticStatus.ERROR, time.monotonic())
+
+    def _on_force(self, msg: WrenchStamped) -> None:
+        f = msg.wrench.force
+        self._force = (math.sqrt(f.x * f.x + f.y * f.y + f.z * f.z), time.monotonic())
+
+    # --- the action ---------------------------------------------------------------------
+    def _on_goal(self, _request) -> GoalResponse:
+        return GoalResponse.REJECT if self._active is not None else GoalResponse.ACCEPT
+
+    def _prepare(self, goal) -> BiteExecution:
+        """The execution of a goal; ValueError with the reason to refuse it."""
+        now = time.monotonic()
+        if self._fork is None or now - self._fork[1] > tp_value(self, "pose_timeout"):
+            raise ValueError("no fresh /ee_pose: the fork's pose is unknown")
+        if goal.mouth.width > 0:
+            if goal.mouth.header.frame_id not in BASE_FRAMES:
+                raise ValueError(f"mouth.header.frame_id: '{goal.mouth.header.frame_id}' is not base")
+            t_mouth = pose_matrices([goal.mouth.pose])[0]
+        elif self._mouth is not None:
+            t_mouth = self._mouth[0]
+        else:
+            raise ValueError("mouth: none in the goal and no detected /mouth_state")
+        params = self.params
+        for name, v, bound in (("max_linear_speed", goal.max_linear_speed, params.max_linear_speed),
+                               ("max_angular_speed", goal.max_angular_speed, params.max_angular_speed)):
+            if not (math.isfinite(v) and 0.0 <= v <= bound):
+                raise ValueError(f"{name}: must be in [0, {bound:g}] (0 = the default), got {v!r}")
+        changes = {k: v for k, v in (("max_linear_speed", goal.max_linear_speed),
+                                     ("max_angular_speed", goal.max_angular_speed)) if v > 0}
+        if changes:
+            params = type(params)(**{**params.__dict__, **changes})
+        poses = pose_matrices(goal.plan.fork_poses)
+        if len(poses) == 0:
+            if goal.retract_distance <= 0:
+                raise ValueError("plan.fork_poses: no waypoints (and no retract_distance)")
+            return BiteExecution(np.zeros((0, 4, 4)), params, self.limits, goal.retract_distance)
+        t_mouth_fork = check_plan(poses, t_mouth, self._fork[0], self.limits)
+        return BiteExecution(t_mouth_fork, params, self.limits, goal.retract_distance)
+
+    async def _execute(self, goal_handle):
+        result = ExecuteBite.Result()
+        try:
+            execution = self._prepare(goal_handle.request)
+        except ValueError as exc:
+            result.status, result.message = int(Outcome.INVALID), str(exc)
+            self.get_logger().warning(f"/execute_bite refused: {exc}")
+            goal_handle.abort()
+            return result
+        done = Future()
+        self._active = (goal_handle, execution, done)
+        self._last_tick = None
+        self.active_pub.publish(Bool(data=True))
+        outcome, message = await done
+        result.status, result.message = int(outcome), message
+        result.final_distance = float(execution.final_distance)
+        if outcome == Outcome.SUCCEEDED:
+            goal_handle.succeed()
+        elif outcome == Outcome.CANCELED:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        self.get_logger().info(f"/execute_bite: {outcome.name}: {message}")
+        return result
+
+    # --- the control loop ---------------------------------------------------------------
+    def _tick(self) -> None:
+        if self._active is None:
+            return
+        goal_handle, execution, done = self._active
+        now = time.monotonic()
+        dt = 1.0 / self.rate if self._last_tick is None else min(max(now - self._last_tick, 1e-4), 0.05)
+        self._last_tick = now
+        self.loop_rate.tick("control")
+        fork = self._fork[0] if self._fork is not None else None
+        mouth = self._mouth[0] if self._mouth is not None else None
+        if fork is None or mouth is None:
+            tick = execution._end(Outcome.MOUTH_LOST if mouth is None else Outcome.ABORTED_WATCHDOG,
+                                  "no mouth" if mouth is None else "no fork pose")
+        else:
+            tick = execution.tick(fork, mouth, dt, mouth_lost_for=now - self._mouth_seen,
+                                  watchdog_fault=self._watchdog[0], watchdog_age=now - self._watchdog[1],
+                                  force=self._force[0], force_age=now - self._force[1],
+                                  cancel=goal_handle.is_cancel_requested)
+        self._publish(tick.twist)
+        if tick.outcome is not None:
+            self._active = None
+            self.active_pub.publish(Bool(data=False))
+            done.set_result((tick.outcome, tick.message))
+        elif now - self._last_feedback >= 1.0 / tp_value(self, "feedback_rate"):
+            self._last_feedback = now
+            f = self._force[0]
+            goal_handle.publish_feedback(ExecuteBite.Feedback(progress=float(tick.progress),
+                                                              distance_to_goal=float(tick.distance_to_goal),
+                                                              force=float(f) if math.isfinite(f) else 0.0))
+
+    def _publish(self, twist) -> None:
+        msg = TwistStamped()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "base"
+        msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(x) for x in twist[:3])
+        msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = (float(x) for x in twist[3:])
+        self.nominal_pub.publish(msg)
+
+    def _diagnostics(self) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        values = {"active": str(self._active is not None), **self.loop_rate.report()}
+        msg.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name=tp.NODE_NAME, message="",
+                                       values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+        self.diag_pub.publish(msg)
+
+
+def tp_value(node: Node, name: str):
+    return node.get_parameter(name).value
+
+
+def main(args=None) -> None:
+    run_node(TrajectoryFollowerNode, tp.NODE_NAME, tp.config_yaml, args)
+
+
+if __name__ == "__main__":
+    main()

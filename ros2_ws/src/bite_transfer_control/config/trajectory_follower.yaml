@@ -1,0 +1,46 @@
+# Parameters of bite_transfer_control/trajectory_follower: the defaults.
+#   bite-transfer run bite_transfer_control trajectory_follower --ros-args --params-file config/trajectory_follower.yaml
+# Generated from bite_transfer_control/trajectory_follower_params.py (a test checks it matches); regenerate with
+#   python -m bite_transfer_control.nodes.trajectory_follower --print-config > config/trajectory_follower.yaml
+trajectory_follower:
+  ros__parameters:
+    # control rate: /cmd_twist_nominal while a bite runs [Hz]; in [10, 2000]; read-only (set at start)
+    rate: 500.0
+    # ExecuteBite feedback rate [Hz]; in [1, 100]; read-only (set at start)
+    feedback_rate: 20.0
+    # fork_tip speed along the path (a goal may ask for less) [m/s]; in (0, 0.25]
+    max_linear_speed: 0.05
+    # fork rotation speed bound [rad/s]; in (0, 2]
+    max_angular_speed: 0.5
+    # the reference moves on while the fork is this near it [m]; in (0, 0.1]; at least goal_tolerance
+    follow_radius: 0.01
+    # ... and within this angle of it [rad]; in (0, 1]
+    follow_angle: 0.1
+    # proportional gain on the position error [1/s]; in (0, 50]
+    kp_linear: 2.0
+    # proportional gain on the rotation error [1/s]; in (0, 50]
+    kp_angular: 2.0
+    # done within this distance of the last waypoint [m]; in (0, 0.05]
+    goal_tolerance: 0.002
+    # ... and within this angle of it [rad]; in (0, 0.5]
+    goal_angle_tolerance: 0.02
+    # rotation in the pose metric of the densified path [m/rad]; in (0, 1]
+    rotation_weight: 0.05
+    # largest gap between densified targets (pose metric) [m]; in (0, 0.05]
+    spacing: 0.005
+    # compensated force above this ends the bite ABORTED_FORCE [N]; in (0, 50]
+    max_force: 3.0
+    # no compensated force this long ends the bite ABORTED_FORCE [s]; in (0, 2]
+    force_timeout: 0.1
+    # no /watchdog/status this long ends the bite ABORTED_WATCHDOG [s]; in (0, 1]
+    watchdog_timeout: 0.05
+    # no detected mouth this long ends the bite MOUTH_LOST [s]; in (0, 5]
+    mouth_timeout: 0.5
+    # the plan's first pose at most this far from the fork [m]; in (0, 0.5]
+    start_tolerance: 0.03
+    # ... and at most this angle from it [rad]; in (0, 3.2]
+    start_angle_tolerance: 0.3
+    # speed of the retreat along the mouth axis [m/s]; in (0, 0.25]
+    retract_speed: 0.05
+    # a goal needs an /ee_pose younger than this [s]; in (0, 2]
+    pose_timeout: 0.1

@@ -1,0 +1,109 @@
+"""bite_execution.py: the plan checks, the stop conditions and the retreat, on a perfect
+velocity-controlled fork (kinematic.integrate_twist)."""
+
+import math
+
+import numpy as np
+import pytest
+from bite_transfer_control import trajectory_follower_params as tp
+from bite_transfer_control.bite_execution import BiteExecution, ExecutionLimits, Outcome, check_plan
+from bite_transfer_control.follower import FollowerParams
+from bite_transfer_control.kinematic import integrate_twist
+from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
+from bite_transfer_core.parameters import defaults
+from bite_transfer_core.transforms import invert_transform
+
+DT = 0.002
+M = DEFAULT_T_BASE_MOUTH
+
+
+def straight_plan(start=0.06, end=-0.01, n=8) -> np.ndarray:
+    """fork_tip poses (n, 4, 4) in base: along the mouth axis into the mouth, tines along -z_mouth."""
+    t = np.eye(4)
+    t[:3, :3] = M[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # fork +z = mouth -z
+    out = []
+    for d in np.linspace(start, end, n):
+        p = t.copy()
+        p[:3, 3] = M[:3, 3] + M[:3, 2] * d
+        out.append(p)
+    return np.array(out)
+
+
+def run(execution, fork, steps=20000, **inputs):
+    base = {"mouth_lost_for": 0.0, "watchdog_fault": False, "watchdog_age": 0.005, "force": 0.1,
+            "force_age": 0.002}
+    ticks = []
+    for k in range(steps):
+        kw = {**base, **{name: (v(k) if callable(v) else v) for name, v in inputs.items()}}
+        tick = execution.tick(fork, M, DT, **kw)
+        ticks.append(tick)
+        if tick.outcome is not None:
+            break
+        fork = integrate_twist(fork, tick.twist, DT)
+    return fork, ticks
+
+
+def test_the_schema_builds_the_library_defaults():
+    follower, limits = tp.build(defaults(tp.SCHEMA))
+    assert follower == FollowerParams() and limits == ExecutionLimits()
+
+
+def test_a_plan_is_followed_to_its_goal_then_backed_out():
+    plan = straight_plan()
+    t_mouth_fork = check_plan(plan, M, plan[0], ExecutionLimits())
+    execution = BiteExecution(t_mouth_fork, FollowerParams(), ExecutionLimits(), retract_distance=0.05)
+    fork, ticks = run(execution, plan[0].copy())
+    assert ticks[-1].outcome == Outcome.SUCCEEDED
+    assert execution.final_distance < 0.002
+    retract = [t for t in ticks if t.phase == "retract"]
+    assert retract and max(np.linalg.norm(t.twist[:3]) for t in retract) <= 0.05 + 1e-9
+    out = (invert_transform(M) @ fork)[:3, 3]
+    assert out[2] == pytest.approx(-0.01 + 0.05, abs=0.003)  # backed out along the mouth axis
+    assert max(np.linalg.norm(t.twist[:3]) for t in ticks) <= 0.05 + 1e-9
+    assert ticks[-1].twist.tolist() == [0.0] * 6
+
+
+@pytest.mark.parametrize("inputs, outcome", [
+    ({"cancel": lambda k: k > 100}, Outcome.CANCELED),
+    ({"watchdog_fault": lambda k: k > 100}, Outcome.ABORTED_WATCHDOG),
+    ({"watchdog_age": lambda k: 0.005 if k <= 100 else 0.06}, Outcome.ABORTED_WATCHDOG),
+    ({"force": lambda k: 0.1 if k <= 100 else 3.5}, Outcome.ABORTED_FORCE),
+    ({"force": lambda k: 0.1 if k <= 100 else math.nan}, Outcome.ABORTED_FORCE),
+    ({"force_age": lambda k: 0.002 if k <= 100 else 0.2}, Outcome.ABORTED_FORCE),
+    ({"mouth_lost_for": lambda k: 0.0 if k <= 100 else 0.6}, Outcome.MOUTH_LOST),
+])
+def test_each_cause_stops_the_arm_on_that_tick(inputs, outcome):
+    plan = straight_plan()
+    execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits())
+    _, ticks = run(execution, plan[0].copy(), **inputs)
+    assert len(ticks) == 102  # ticks 0-100 move, tick 101 stops
+    assert ticks[-1].outcome == outcome and ticks[-1].twist.tolist() == [0.0] * 6
+    assert np.linalg.norm(ticks[-2].twist[:3]) > 0.01
+    later = execution.tick(plan[0], M, DT, mouth_lost_for=0.0, watchdog_fault=False, watchdog_age=0.0, force=0.0,
+                           force_age=0.0)
+    assert later.outcome == outcome and not np.any(later.twist)  # it stays stopped
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda p: p[:0], "no waypoints"),
+    (lambda p: np.where(np.arange(16).reshape(4, 4) == 3, np.nan, p), "plan.fork_poses"),
+])
+def test_bad_plans_are_refused(change, words):
+    with pytest.raises(ValueError, match=words):
+        check_plan(change(straight_plan()), M, straight_plan()[0], ExecutionLimits())
+
+
+def test_a_start_far_from_the_fork_is_refused():
+    plan = straight_plan()
+    away = plan[0].copy()
+    away[2, 3] += 0.05
+    with pytest.raises(ValueError, match="50 mm"):
+        check_plan(plan, M, away, ExecutionLimits())
+
+
+def test_retract_only():
+    plan = straight_plan()
+    execution = BiteExecution(np.zeros((0, 4, 4)), FollowerParams(), ExecutionLimits(), retract_distance=0.03)
+    fork, ticks = run(execution, plan[-1].copy())
+    assert ticks[-1].outcome == Outcome.SUCCEEDED
+    assert (invert_transform(M) @ fork)[2, 3] == pytest.approx(-0.01 + 0.03, abs=0.003)
