@@ -490,14 +490,15 @@ def _ft_values(msgs):
 
 
 @pytest.mark.parametrize("fault", ["ft_stop", "ft_freeze", "ft_spike", "ft_nan", "ft_delay", "camera_drop",
-                                   "head_jerk"])
+                                   "head_jerk", "mouth_hidden"])
 def test_each_fault_produces_its_fault_and_clearing_restores(sim, fault):
     name = f"fault_{fault}"
     on = {"ft_stop": True, "ft_freeze": True, "ft_spike": 20.0, "ft_nan": True, "ft_delay": 0.25,
-          "camera_drop": 1.0, "head_jerk": [0.0, 0.03, 0.0]}[fault]
+          "camera_drop": 1.0, "head_jerk": [0.0, 0.03, 0.0], "mouth_hidden": True}[fault]
     off = {"ft_stop": False, "ft_freeze": False, "ft_spike": 0.0, "ft_nan": False, "ft_delay": 0.0,
-           "camera_drop": 0.0, "head_jerk": [0.0, 0.0, 0.0]}[fault]
-    topic = {"camera_drop": "/camera/color/image_raw", "head_jerk": "/sim/mouth_state"}.get(fault, "/ft_sensor/raw")
+           "camera_drop": 0.0, "head_jerk": [0.0, 0.0, 0.0], "mouth_hidden": False}[fault]
+    topic = {"camera_drop": "/camera/color/image_raw", "head_jerk": "/sim/mouth_state",
+             "mouth_hidden": "/sim/mouth_state"}.get(fault, "/ft_sensor/raw")
     normal = sim.collect(topic, 0.5)
     assert normal
     assert sim.set(**{name: on})[0].successful
@@ -534,6 +535,9 @@ def test_each_fault_produces_its_fault_and_clearing_restores(sim, fault):
         assert np.median(lag) == pytest.approx(0.25, abs=0.05)
         lag = np.array([t - to_seconds(m.header.stamp) for t, m in restored])
         assert np.median(lag) < 0.05
+    elif fault == "mouth_hidden":
+        assert len(msgs) > 20 and not any(m.detected for m in msgs[3:])
+        assert all(m.detected for _, m in restored)
     elif fault == "head_jerk":
         y0 = np.mean([m.pose.position.y for m in normal])
         assert np.mean([m.pose.position.y for m in msgs[5:]]) - y0 == pytest.approx(0.03, abs=1e-6)

@@ -10,7 +10,9 @@ a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fo
   poses relative to the mouth the plan was made for, re-anchored to the latest mouth every tick;
 * the watchdog's level and age: a FAULT, or a status older than ``watchdog_timeout`` (the
   watchdog died), ends the bite ABORTED_WATCHDOG;
-* the mouth: no detected mouth for longer than ``mouth_timeout`` -> MOUTH_LOST;
+* the mouth: reported not detected (at once), silent for longer than ``mouth_timeout``, or
+  jumping more than ``max_mouth_jump`` between two messages (a head jerk; tracking cannot be
+  trusted) -> MOUTH_LOST;
 * the compensated force: above ``max_force``, or none for ``force_timeout`` -> ABORTED_FORCE;
 * a cancel request -> CANCELED.
 
@@ -51,11 +53,12 @@ class ExecutionLimits:
 
     max_force: float = 3.0            # [N] compensated force above this: ABORTED_FORCE
     watchdog_timeout: float = 0.05    # [s] no watchdog status for this long: ABORTED_WATCHDOG
-    mouth_timeout: float = 0.5        # [s] the mouth lost (or silent) this long: MOUTH_LOST
+    mouth_timeout: float = 0.1        # [s] no /mouth_state this long: MOUTH_LOST (3 frames at 30 Hz)
     force_timeout: float = 0.1        # [s] no compensated force this long: ABORTED_FORCE (moving blind)
     start_tolerance: float = 0.03     # [m] the plan's first pose this near the fork now
     start_angle_tolerance: float = 0.3  # [rad]
     retract_speed: float = 0.05       # [m/s]
+    max_mouth_jump: float = 0.02      # [m] the mouth moving this much between two of its messages: MOUTH_LOST
 
     def __post_init__(self):
         for name, v in self.__dict__.items():
@@ -122,10 +125,13 @@ class BiteExecution:
         return min(1.0, self.follower.s / end) if end > 0 else 1.0
 
     def tick(self, T_base_fork, T_base_mouth, dt: float, *, mouth_lost_for: float, watchdog_fault: bool,
-             watchdog_age: float, force: float, force_age: float, cancel: bool = False) -> Tick:
+             watchdog_age: float, force: float, force_age: float, cancel: bool = False,
+             mouth_jump: float = 0.0) -> Tick:
         """The command for this tick (see the module docstring for the checks, in this order):
         T_base_mouth is the latest detected mouth, ``mouth_lost_for`` [s] the time since it came
-        (0 while it comes), ages [s] since the last watchdog status and compensated force."""
+        (0 while it comes; inf when the tracker said "not detected"), ``mouth_jump`` [m] the
+        largest step of the mouth between two messages since the last tick, ages [s] since the
+        last watchdog status and compensated force."""
         lim = self.limits
         if self.outcome is not None:
             return Tick(ZERO.copy(), self.outcome, "", self._progress(), self.final_distance, "done")
@@ -141,9 +147,14 @@ class BiteExecution:
         if not force_age <= lim.force_timeout:
             return self._end(Outcome.ABORTED_FORCE, f"no compensated force for {force_age * 1e3:.0f} ms "
                                                     "(moving blind)")
+        if math.isinf(mouth_lost_for):
+            return self._end(Outcome.MOUTH_LOST, "the mouth is not detected")
         if not mouth_lost_for <= lim.mouth_timeout:
-            return self._end(Outcome.MOUTH_LOST, f"mouth lost for {mouth_lost_for:.2f} s "
+            return self._end(Outcome.MOUTH_LOST, f"no mouth for {mouth_lost_for:.2f} s "
                                                  f"(limit {lim.mouth_timeout:g} s)")
+        if not mouth_jump <= lim.max_mouth_jump:
+            return self._end(Outcome.MOUTH_LOST, f"the mouth jumped {mouth_jump * 1e3:.0f} mm between two "
+                                                 f"messages (limit {lim.max_mouth_jump * 1e3:.0f} mm): not tracked")
         if self.phase == "follow":
             cmd = self.follower.step(T_base_fork, T_base_mouth, dt)
             if not cmd.done:

@@ -162,6 +162,8 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=Range(0.0, 1.0)),
     ParamDef("fault_head_jerk", "float_array", [0.0, 0.0, 0.0], "fault: the head is moved by this offset "
              "(base)", "m", range=Range(-0.2, 0.2), length=3),
+    ParamDef("fault_mouth_hidden", "bool", False, "fault: /sim/mouth_state reports the mouth not detected (the "
+             "face hidden, as a tracker would report it)"),
 ))
 
 FAULT_NAMES = tuple(d.name for d in SCHEMA if d.name.startswith("fault_"))
@@ -208,7 +210,7 @@ def faults(v: dict) -> Faults:
     return Faults(ft_stop=v["fault_ft_stop"], ft_freeze=v["fault_ft_freeze"], ft_spike=float(v["fault_ft_spike"]),
                   ft_spike_duration=float(v["fault_ft_spike_duration"]), ft_nan=v["fault_ft_nan"],
                   ft_delay=float(v["fault_ft_delay"]), camera_drop=float(v["fault_camera_drop"]),
-                  head_jerk=tuple(float(x) for x in v["fault_head_jerk"]))
+                  head_jerk=tuple(float(x) for x in v["fault_head_jerk"]), mouth_hidden=v["fault_mouth_hidden"])
 
 
 def build(v: dict, use_sim_time: bool) -> Config:

@@ -45,8 +45,10 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=Range(0.0, 2.0, "(]")),
     ParamDef("watchdog_timeout", "float", 0.05, "no /watchdog/status this long ends the bite ABORTED_WATCHDOG", "s",
              range=Range(0.0, 1.0, "(]")),
-    ParamDef("mouth_timeout", "float", 0.5, "no detected mouth this long ends the bite MOUTH_LOST", "s",
-             range=Range(0.0, 5.0, "(]")),
+    ParamDef("mouth_timeout", "float", 0.1, "no /mouth_state this long ends the bite MOUTH_LOST (one that says "
+             "not detected ends it at once)", "s", range=Range(0.0, 5.0, "(]")),
+    ParamDef("max_mouth_jump", "float", 0.02, "the mouth moving this far between two messages ends the bite "
+             "MOUTH_LOST", "m", range=Range(0.0, 0.5, "(]")),
     ParamDef("start_tolerance", "float", 0.03, "the plan's first pose at most this far from the fork", "m",
              range=Range(0.0, 0.5, "(]")),
     ParamDef("start_angle_tolerance", "float", 0.3, "... and at most this angle from it", "rad",

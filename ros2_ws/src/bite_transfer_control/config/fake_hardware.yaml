@@ -110,3 +110,5 @@ fake_hardware:
     fault_camera_drop: 0.0
     # fault: the head is moved by this offset (base) [m]; every value in [-0.2, 0.2]; 3 values
     fault_head_jerk: [0.0, 0.0, 0.0]
+    # fault: /sim/mouth_state reports the mouth not detected (the face hidden, as a tracker would report it)
+    fault_mouth_hidden: false

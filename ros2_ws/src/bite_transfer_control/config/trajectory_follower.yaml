@@ -34,8 +34,10 @@ trajectory_follower:
     force_timeout: 0.1
     # no /watchdog/status this long ends the bite ABORTED_WATCHDOG [s]; in (0, 1]
     watchdog_timeout: 0.05
-    # no detected mouth this long ends the bite MOUTH_LOST [s]; in (0, 5]
-    mouth_timeout: 0.5
+    # no /mouth_state this long ends the bite MOUTH_LOST (one that says not detected ends it at once) [s]; in (0, 5]
+    mouth_timeout: 0.1
+    # the mouth moving this far between two messages ends the bite MOUTH_LOST [m]; in (0, 0.5]
+    max_mouth_jump: 0.02
     # the plan's first pose at most this far from the fork [m]; in (0, 0.5]
     start_tolerance: 0.03
     # ... and at most this angle from it [rad]; in (0, 3.2]

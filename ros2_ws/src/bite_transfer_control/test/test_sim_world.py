@@ -125,7 +125,7 @@ class Recorder:
     def state(self, stamp, world):
         self.states.append((stamp, world.T_base_fork.copy()))
 
-    def mouth(self, stamp, world):
+    def mouth(self, stamp, world, detected=True):
         pass
 
     def food(self, stamp, world):

@@ -61,6 +61,8 @@ class TrajectoryFollowerNode(Node):
         self.rate = values["rate"]
         self._fork = self._mouth = None  # (T (4, 4), monotonic time)
         self._mouth_seen = -math.inf     # last detected mouth [monotonic s]
+        self._mouth_hidden = False       # the latest /mouth_state said "not detected"
+        self._mouth_jump = 0.0           # [m] largest mouth step between messages since the last tick
         self._watchdog = (False, -math.inf)  # (fault, monotonic time)
         self._force = (math.nan, -math.inf)
         self._active = None  # (goal_handle, BiteExecution, Future)
@@ -91,9 +93,13 @@ class TrajectoryFollowerNode(Node):
 
     def _on_mouth(self, msg: MouthState) -> None:
         t = pose_matrices([msg.pose])[0]
-        if msg.detected and msg.header.frame_id in BASE_FRAMES and np.all(np.isfinite(t)):
+        if not msg.detected:
+            self._mouth_hidden = True
+        elif msg.header.frame_id in BASE_FRAMES and np.all(np.isfinite(t)):
             now = time.monotonic()
-            self._mouth, self._mouth_seen = (t, now), now
+            if self._mouth is not None:
+                self._mouth_jump = max(self._mouth_jump, float(np.linalg.norm(t[:3, 3] - self._mouth[0][:3, 3])))
+            self._mouth, self._mouth_seen, self._mouth_hidden = (t, now), now, False
 
     def _on_watchdog(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -148,6 +154,7 @@ class TrajectoryFollowerNode(Node):
             goal_handle.abort()
             return result
         done = Future()
+        self._mouth_jump = 0.0
         self._active = (goal_handle, execution, done)
         self._last_tick = None
         self.active_pub.publish(Bool(data=True))
@@ -178,7 +185,9 @@ class TrajectoryFollowerNode(Node):
             tick = execution._end(Outcome.MOUTH_LOST if mouth is None else Outcome.ABORTED_WATCHDOG,
                                   "no mouth" if mouth is None else "no fork pose")
         else:
-            tick = execution.tick(fork, mouth, dt, mouth_lost_for=now - self._mouth_seen,
+            lost_for = math.inf if self._mouth_hidden else now - self._mouth_seen
+            jump, self._mouth_jump = self._mouth_jump, 0.0
+            tick = execution.tick(fork, mouth, dt, mouth_lost_for=lost_for, mouth_jump=jump,
                                   watchdog_fault=self._watchdog[0], watchdog_age=now - self._watchdog[1],
                                   force=self._force[0], force_age=now - self._force[1],
                                   cancel=goal_handle.is_cancel_requested)

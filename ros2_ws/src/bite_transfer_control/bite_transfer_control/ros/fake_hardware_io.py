@@ -94,9 +94,11 @@ class FakeHardwarePublishers:
         pose.pose = messages.pose_msg(world.T_base_fork)
         self.pose_pub.publish(pose)
 
-    def mouth(self, stamp: float, world) -> None:
-        self.mouth_pub.publish(messages.fill_mouth_state(MouthState(), world.person.mouth, world.T_base_mouth,
-                                                         stamp_msg(stamp)))
+    def mouth(self, stamp: float, world, detected: bool = True) -> None:
+        msg = messages.fill_mouth_state(MouthState(), world.person.mouth, world.T_base_mouth, stamp_msg(stamp))
+        if not detected:
+            msg.detected, msg.confidence = False, 0.0
+        self.mouth_pub.publish(msg)
 
     def food(self, stamp: float, world) -> None:
         self.food_pub.publish(food_msg(world, stamp))

@@ -134,3 +134,4 @@ class Faults:
     ft_delay: float = 0.0        # [s] F/T messages leave this late (stamps keep the measurement time)
     camera_drop: float = 0.0     # probability that a camera frame is dropped
     head_jerk: tuple = (0.0, 0.0, 0.0)  # [m, base] the head is moved by this offset
+    mouth_hidden: bool = False   # /sim/mouth_state says "not detected" (the face hidden from a tracker)

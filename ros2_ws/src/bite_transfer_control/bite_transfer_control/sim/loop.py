@@ -16,7 +16,7 @@ steps it at a fixed rate, paced to real time (or faster), and hands every readin
   ``camera_rate`` (rendered elsewhere: the sink must not block); diagnostics at 1 Hz.
 * **Faults** (:class:`Faults`, swapped at run time): stop the F/T stream, freeze its values,
   add a one-shot force spike, publish NaN, delay the messages, drop camera frames, jerk the
-  head by an offset.
+  head by an offset, hide the mouth (the ground truth then says "not detected").
 * **Calls.** :meth:`SimLoop.call` runs a function on the world in the physics thread between
   two steps (reset, a new food or person) and returns its result.
 """
@@ -48,7 +48,7 @@ class Sink(Protocol):
 
     def ft(self, stamp: float, force: np.ndarray, torque: np.ndarray) -> None: ...
     def state(self, stamp: float, world: SimWorld) -> None: ...
-    def mouth(self, stamp: float, world: SimWorld) -> None: ...
+    def mouth(self, stamp: float, world: SimWorld, detected: bool) -> None: ...
     def food(self, stamp: float, world: SimWorld) -> None: ...
     def bite(self, stamp: float, event: BiteEvent, world: SimWorld) -> None: ...
     def clock(self, stamp: float) -> None: ...
@@ -239,7 +239,7 @@ class SimLoop:
             sink.state(now, w)
             self.rates_seen.tick("joint_states")
         if every["mouth"] and k % every["mouth"] == 0:
-            sink.mouth(now, w)
+            sink.mouth(now, w, not f.mouth_hidden)
         if every["camera"] and k % every["camera"] == 0:
             self._camera(now, t)
         if k % every["diagnostics"] == 0:
