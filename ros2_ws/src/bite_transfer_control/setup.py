@@ -23,6 +23,10 @@ setup(
     entry_points={
         "console_scripts": [
             "fake_hardware = bite_transfer_control.nodes.fake_hardware:main",
+            "ft_compensator = bite_transfer_control.nodes.ft_compensator:main",
+            "admittance_controller = bite_transfer_control.nodes.admittance_controller:main",
+            "trajectory_follower = bite_transfer_control.nodes.trajectory_follower:main",
+            "watchdog = bite_transfer_control.nodes.watchdog:main",
             # benchmark (prints figures): bite-transfer run bite_transfer_control bench_fake_hardware
             "bench_fake_hardware = bite_transfer_control.ros.bench_fake_hardware:main",
         ],
