@@ -42,7 +42,11 @@ def run_node(make_node: Callable[[], object], node_name: str, config_yaml: Calla
             raise SystemExit(EXIT_INVALID_PARAMETER) from None
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        try:
+            executor.spin()
+        except Exception:  # a wait set that fails as Ctrl-C shuts the context down is the shutdown
+            if rclpy.ok():
+                raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

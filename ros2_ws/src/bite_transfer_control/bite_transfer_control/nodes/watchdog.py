@@ -1,0 +1,190 @@
+"""watchdog: the safety watchdog (issue 11 item 4; ARCHITECTURE.md "Node graph"), a thin shell over
+bite_transfer_control/watchdog.py.
+
+    bite-transfer run bite_transfer_control watchdog [--ros-args --params-file config/watchdog.yaml]
+    python -m bite_transfer_control.nodes.watchdog --print-config   # the default parameters
+
+In: /ft_sensor/raw and /ft_sensor/compensated (WrenchStamped, best effort, a 50 ms deadline
+requested: the publishers offer 10 ms), /mouth_state (MouthState, best effort depth 1, no
+deadline requested, so that the fake hardware's /sim/mouth_state, which offers none, can be
+remapped onto it), /cmd_twist (TwistStamped, best effort), /transfer_active (Bool, reliable +
+transient local depth 1: the mouth is required while true).  Out: /watchdog/status
+(DiagnosticArray, reliable depth 10, offered deadline 2 / rate) at ``rate`` and at once after an
+e-stop or reset: one DiagnosticStatus "watchdog", level OK / WARN / ERROR (= FAULT), message one
+line per cause, values "faults" (comma-separated codes) then the figures (force [N], torque
+[N m], ages [s]).  Services: /watchdog/estop and /watchdog/reset (std_srvs/Trigger; a reset
+answers success false with the causes while one remains).
+
+Staleness is judged on arrival times on a monotonic clock (a stream's own stamps cannot show
+that it stopped); the checks run on a steady-clock timer, so they go on under use_sim_time
+whatever /clock does.  rclpy runs a ready timer before ready subscriptions, so after a stall of
+this process (a tick more than 2.5 periods after the previous one) the check waits one tick for
+the readings queued meanwhile (once in a row: a starved watchdog still checks every other tick).
+Parameters: watchdog_params.SCHEMA; a change of a limit applies at the next check.
+"""
+
+from __future__ import annotations
+
+import time
+
+from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.main import run_node
+from bite_transfer_msgs.msg import MouthState
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from bite_transfer_control import watchdog_params as wp
+from bite_transfer_control.watchdog import FAULT, OK, WARN, Watchdog, WatchdogStatus
+
+FT_DEADLINE = 0.05  # [s] requested of the F/T streams (>= the 10 ms their publishers offer)
+STALL_PERIODS = 2.5  # a tick later than this many periods after the previous one: this process stalled
+LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, FAULT: DiagnosticStatus.ERROR}
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def best_effort(depth: int, deadline: float | None = None) -> QoSProfile:
+    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    if deadline is not None:
+        qos.deadline = Duration(seconds=deadline)
+    return qos
+
+
+def wrench_values(msg: WrenchStamped) -> list[float]:
+    f, t = msg.wrench.force, msg.wrench.torque
+    return [f.x, f.y, f.z, t.x, t.y, t.z]
+
+
+def twist_values(msg: TwistStamped) -> list[float]:
+    v, w = msg.twist.linear, msg.twist.angular
+    return [v.x, v.y, v.z, w.x, w.y, w.z]
+
+
+def status_msg(status: WatchdogStatus, stamp, extra: dict) -> DiagnosticArray:
+    """The /watchdog/status message of ``status`` (extra: more figures, e.g. missed deadlines)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    s = DiagnosticStatus(level=LEVELS[status.level], name=wp.NODE_NAME, hardware_id="bite_transfer",
+                         message=status.message)
+    values = [KeyValue(key="faults", value=",".join(status.faults))]
+    for key, v in {**status.values, **extra}.items():
+        values.append(KeyValue(key=key, value=f"{v:.4f}" if isinstance(v, float) else str(v)))
+    s.values = values
+    msg.status = [s]
+    return msg
+
+
+class WatchdogNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(wp.NODE_NAME, **kwargs)
+        values = ros_params.declare(self, wp.SCHEMA)  # ValueError: the reason
+        self.watchdog = Watchdog(wp.build(values))
+        self.add_on_set_parameters_callback(ros_params.on_set_callback(self, wp.SCHEMA, wp.build))
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._missed = {"raw_deadline_missed": 0, "compensated_deadline_missed": 0}
+        self._last_level = None
+        self._period = 1.0 / values["rate"]
+        self._last_tick, self._deferred = time.monotonic(), False
+        self._pub = self.create_publisher(DiagnosticArray, "/watchdog/status",
+                                          QoSProfile(depth=10, deadline=Duration(seconds=2.0 / values["rate"])))
+        ft_qos = best_effort(10, FT_DEADLINE)
+        self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, ft_qos,
+                                 event_callbacks=SubscriptionEventCallbacks(deadline=self._deadline("raw")))
+        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_compensated, ft_qos,
+                                 event_callbacks=SubscriptionEventCallbacks(deadline=self._deadline("compensated")))
+        self.create_subscription(MouthState, "/mouth_state", self._on_mouth, best_effort(1))
+        self.create_subscription(TwistStamped, "/cmd_twist", self._on_cmd, best_effort(10))
+        self.create_subscription(Bool, "/transfer_active", self._on_transfer, LATCHED)
+        self.create_service(Trigger, "/watchdog/estop", self._on_estop)
+        self.create_service(Trigger, "/watchdog/reset", self._on_reset)
+        self._timer = self.create_timer(1.0 / values["rate"], self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        p = self.watchdog.params
+        self.get_logger().info(f"watching at {values['rate']:g} Hz: force {p.max_force:g} N, torque "
+                               f"{p.max_torque:g} N m, F/T timeout {p.ft_timeout * 1e3:g} ms")
+
+    # --- in -----------------------------------------------------------------------------
+    def _on_raw(self, msg: WrenchStamped) -> None:
+        self.watchdog.on_ft(wrench_values(msg), time.monotonic())
+
+    def _on_compensated(self, msg: WrenchStamped) -> None:
+        self.watchdog.on_ft_compensated(wrench_values(msg), time.monotonic())
+
+    def _on_mouth(self, msg: MouthState) -> None:
+        self.watchdog.on_mouth(msg.detected, time.monotonic())
+
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        self.watchdog.on_cmd(twist_values(msg), time.monotonic())
+
+    def _on_transfer(self, msg: Bool) -> None:
+        self.watchdog.on_transfer(msg.data)
+        self.get_logger().info(f"transfer {'active: the mouth is required' if msg.data else 'ended'}")
+
+    def _deadline(self, stream: str):
+        def missed(info) -> None:
+            self._missed[f"{stream}_deadline_missed"] = int(info.total_count)
+        return missed
+
+    def _apply_parameters(self, _params) -> None:
+        self.watchdog.params = wp.build(ros_params.current_values(self, wp.SCHEMA))
+
+    # --- out ----------------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        stalled = now - self._last_tick > STALL_PERIODS * self._period
+        self._last_tick = now
+        if stalled and not self._deferred:
+            # This process was not scheduled for a while: rclpy runs ready timers before ready
+            # subscriptions, so the readings queued meanwhile are still untaken and the check would
+            # call a live stream stale.  Let them in first: check at the next tick (once in a row).
+            self._deferred = True
+            return
+        self._deferred = False
+        status = self.watchdog.check(now)
+        try:
+            self._pub.publish(status_msg(status, self.get_clock().now().to_msg(), self._missed))
+        except Exception:  # rclpy's RCLError once Ctrl-C has shut the context down under this tick
+            if self.context.ok():
+                raise
+            return
+        if status.level != self._last_level:  # rclpy: one severity per call site
+            self._last_level = status.level
+            text = f"{status.level}: {status.message.replace(chr(10), '; ')}"
+            if status.level == FAULT:
+                self.get_logger().error(text)
+            elif status.level == WARN:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
+
+    def _publish_now(self) -> None:
+        self._last_tick = time.monotonic()  # a service runs after the subscriptions: the streams are current
+        self._tick()
+
+    def _on_estop(self, _request, response: Trigger.Response) -> Trigger.Response:
+        self.watchdog.estop("e-stop called on /watchdog/estop")
+        self._publish_now()
+        response.success, response.message = True, "e-stop latched: the arm stops; /watchdog/reset releases it"
+        return response
+
+    def _on_reset(self, _request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self.watchdog.reset(time.monotonic())
+        self._publish_now()
+        if response.success:
+            self.get_logger().info(response.message)
+        else:
+            self.get_logger().warning(response.message)
+        return response
+
+
+def main(args=None) -> None:
+    run_node(WatchdogNode, wp.NODE_NAME, wp.config_yaml, args)
+
+
+if __name__ == "__main__":
+    main()
