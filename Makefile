@@ -16,7 +16,7 @@ PYTEST_DIRS := $(wildcard $(WS)/src/*/test) $(ROOT)/tests
 DEMO_OUT ?= $(ROOT)/demo_out
 BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
-.PHONY: setup apt venv build test lint pytest demo bench clean
+.PHONY: setup apt venv build test lint pytest test-control-graph demo bench clean
 
 setup: apt $(VENV)/.requirements.stamp $(WS)/install/.build.stamp $(VENV)/bin/bite-transfer
 
@@ -62,13 +62,17 @@ lint: setup
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
-	$(ENV) && python -m pytest $(PYTEST_DIRS)
+	$(ENV) && python -m pytest -m "not control_graph" $(PYTEST_DIRS)
+
+# The control graph's system tests (issue 11; spurious watchdog stops on 2 cores: see the control README).
+test-control-graph: setup
+	$(ENV) && python -m pytest -m control_graph $(ROOT)/tests/test_control_graph.py
 
 test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
 	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
-	@echo "== pytest ==" && $(ENV) && python -m pytest $(PYTEST_DIRS)
+	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not control_graph" $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)

@@ -40,6 +40,7 @@ from bite_transfer_control.ft_compensation import FTCalibration, calibrate, cali
 
 MIN_POSES = 6
 MAX_POSES = 64
+STALL_TIME = 1.0  # [s] a target not approached for this long, and near, counts as reached
 ZERO_TWIST = np.zeros(6)
 
 
@@ -245,7 +246,14 @@ class CalibrationSequence:
             if now - self._pose_stamp > c.pose_stale:
                 return ZERO_TWIST  # no fresh pose: hold still (the timeout ends it if none comes)
             err = rotation_vector(self._target() @ self._pose[:3, :3].T)
-            if float(np.linalg.norm(err)) < c.angle_tolerance:
+            angle = float(np.linalg.norm(err))
+            if angle < self._best_angle * 0.9:
+                self._best_angle, self._best_t = angle, now
+            # reached, or close (within 5 tolerances) and no longer getting closer (a joint at its
+            # limit): the fit needs known orientations, not exact ones, and /ee_pose gives them
+            stalled = angle < 5 * c.angle_tolerance and now - self._best_t > STALL_TIME
+            if angle < c.angle_tolerance or stalled:
+                self._best_angle, self._best_t = math.inf, now
                 if self.phase is Phase.RETURNING:
                     self._complete(now)
                 else:
@@ -272,6 +280,9 @@ class CalibrationSequence:
         if self._pose is None or self.phase is Phase.DONE:
             return float("nan")
         return float(np.linalg.norm(rotation_vector(self._target() @ self._pose[:3, :3].T)))
+
+    _best_angle = math.inf  # [rad] the closest the fork came to the current target
+    _best_t = 0.0           # [s] when it last came 10 % closer
 
     def _enter(self, phase: Phase, now: float, keep_t0: bool = False) -> None:
         self.phase = phase

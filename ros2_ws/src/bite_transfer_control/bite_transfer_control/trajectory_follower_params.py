@@ -18,8 +18,8 @@ FOLLOWER_NAMES = tuple(FollowerParams.__dataclass_fields__)
 LIMIT_NAMES = tuple(ExecutionLimits.__dataclass_fields__)
 
 SCHEMA: tuple[ParamDef, ...] = unique((
-    ParamDef("rate", "float", 500.0, "control rate: /cmd_twist_nominal while a bite runs", "Hz",
-             range=Range(10.0, 2000.0), read_only=True),
+    ParamDef("rate", "float", 1000.0, "highest control rate: a tick per compensated F/T sample (500 Hz), at most "
+             "this often", "Hz", range=Range(10.0, 2000.0), read_only=True),
     ParamDef("feedback_rate", "float", 20.0, "ExecuteBite feedback rate", "Hz", range=Range(1.0, 100.0),
              read_only=True),
     ParamDef("max_linear_speed", "float", 0.05, "fork_tip speed along the path (a goal may ask for less)", "m/s",
@@ -41,11 +41,11 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=Range(0.0, 0.05, "(]")),
     ParamDef("max_force", "float", 3.0, "compensated force above this ends the bite ABORTED_FORCE", "N",
              range=Range(0.0, 50.0, "(]")),
-    ParamDef("force_timeout", "float", 0.1, "no compensated force this long ends the bite ABORTED_FORCE", "s",
+    ParamDef("force_timeout", "float", 0.3, "no compensated force this long ends the bite ABORTED_FORCE", "s",
              range=Range(0.0, 2.0, "(]")),
-    ParamDef("watchdog_timeout", "float", 0.05, "no /watchdog/status this long ends the bite ABORTED_WATCHDOG", "s",
+    ParamDef("watchdog_timeout", "float", 0.08, "no /watchdog/status this long ends the bite ABORTED_WATCHDOG", "s",
              range=Range(0.0, 1.0, "(]")),
-    ParamDef("mouth_timeout", "float", 0.1, "no /mouth_state this long ends the bite MOUTH_LOST (one that says "
+    ParamDef("mouth_timeout", "float", 0.3, "no /mouth_state this long ends the bite MOUTH_LOST (one that says "
              "not detected ends it at once)", "s", range=Range(0.0, 5.0, "(]")),
     ParamDef("max_mouth_jump", "float", 0.02, "the mouth moving this far between two messages ends the bite "
              "MOUTH_LOST", "m", range=Range(0.0, 0.5, "(]")),

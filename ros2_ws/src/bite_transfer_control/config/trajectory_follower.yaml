@@ -4,8 +4,8 @@
 #   python -m bite_transfer_control.nodes.trajectory_follower --print-config > config/trajectory_follower.yaml
 trajectory_follower:
   ros__parameters:
-    # control rate: /cmd_twist_nominal while a bite runs [Hz]; in [10, 2000]; read-only (set at start)
-    rate: 500.0
+    # highest control rate: a tick per compensated F/T sample (500 Hz), at most this often [Hz]; in [10, 2000]; read-only (set at start)
+    rate: 1000.0
     # ExecuteBite feedback rate [Hz]; in [1, 100]; read-only (set at start)
     feedback_rate: 20.0
     # fork_tip speed along the path (a goal may ask for less) [m/s]; in (0, 0.25]
@@ -31,11 +31,11 @@ trajectory_follower:
     # compensated force above this ends the bite ABORTED_FORCE [N]; in (0, 50]
     max_force: 3.0
     # no compensated force this long ends the bite ABORTED_FORCE [s]; in (0, 2]
-    force_timeout: 0.1
+    force_timeout: 0.3
     # no /watchdog/status this long ends the bite ABORTED_WATCHDOG [s]; in (0, 1]
-    watchdog_timeout: 0.05
+    watchdog_timeout: 0.08
     # no /mouth_state this long ends the bite MOUTH_LOST (one that says not detected ends it at once) [s]; in (0, 5]
-    mouth_timeout: 0.1
+    mouth_timeout: 0.3
     # the mouth moving this far between two messages ends the bite MOUTH_LOST [m]; in (0, 0.5]
     max_mouth_jump: 0.02
     # the plan's first pose at most this far from the fork [m]; in (0, 0.5]

@@ -66,11 +66,13 @@ def test_a_plan_is_followed_to_its_goal_then_backed_out():
 @pytest.mark.parametrize("inputs, outcome", [
     ({"cancel": lambda k: k > 100}, Outcome.CANCELED),
     ({"watchdog_fault": lambda k: k > 100}, Outcome.ABORTED_WATCHDOG),
-    ({"watchdog_age": lambda k: 0.005 if k <= 100 else 0.06}, Outcome.ABORTED_WATCHDOG),
+    ({"watchdog_age": lambda k: 0.005 if k <= 100 else 0.09}, Outcome.ABORTED_WATCHDOG),
     ({"force": lambda k: 0.1 if k <= 100 else 3.5}, Outcome.ABORTED_FORCE),
     ({"force": lambda k: 0.1 if k <= 100 else math.nan}, Outcome.ABORTED_FORCE),
-    ({"force_age": lambda k: 0.002 if k <= 100 else 0.2}, Outcome.ABORTED_FORCE),
-    ({"mouth_lost_for": lambda k: 0.0 if k <= 100 else 0.6}, Outcome.MOUTH_LOST),
+    ({"force_age": lambda k: 0.002 if k <= 100 else 0.4}, Outcome.ABORTED_FORCE),
+    ({"mouth_lost_for": lambda k: 0.0 if k <= 100 else 0.4}, Outcome.MOUTH_LOST),
+    ({"mouth_lost_for": lambda k: 0.0 if k <= 100 else math.inf}, Outcome.MOUTH_LOST),
+    ({"mouth_jump": lambda k: 0.0 if k <= 100 else 0.05}, Outcome.MOUTH_LOST),
 ])
 def test_each_cause_stops_the_arm_on_that_tick(inputs, outcome):
     plan = straight_plan()

@@ -9,7 +9,8 @@ In: /ft_sensor/compensated (WrenchStamped in base: the external force at the for
 effort, a 50 ms deadline requested, the compensator offers 10 ms), /cmd_twist_nominal
 (TwistStamped in base, the follower's fork_tip twist; best effort), /watchdog/status
 (DiagnosticArray, the status named "watchdog"; best effort).  Out: /cmd_twist (TwistStamped in
-base, reliable depth 10 like the fake hardware's subscription, stamped with the node's clock).
+base, reliable depth 10 like the fake hardware's subscription, stamped with the F/T sample it
+answers, or the node's clock for a stop).
 
 One /cmd_twist per compensated sample, so the loop runs at the F/T rate (500 Hz), and only while
 the latest nominal is fresh (younger than ``nominal_timeout``); with no fresh nominal nothing is
@@ -52,6 +53,7 @@ DEFAULT_DT = 0.002  # [s] the F/T period: the step after a restart
 WARN_PERIOD = 2.0  # [s] the same warning at most this often
 WATCHDOG_NAME = "watchdog"
 ZERO = np.zeros(6)
+STOPPED = "STOPPED"  # the nominal stream ended and one zero twist went out
 
 
 def best_effort(depth: int, deadline: float | None = None) -> QoSProfile:
@@ -102,8 +104,10 @@ class AdmittanceController(Node):
         self._last_stamp = stamp
         c = self.config
         if self._nominal is None or now - self._nominal[1] > c.nominal_timeout:
-            self.filter.reset()  # no command: publish nothing
-            self._mode = None
+            if self._nominal is not None and self._mode != STOPPED:
+                self._stop()  # the nominal stream just ended (the follower died?): one explicit zero
+                self._mode = STOPPED
+            self.filter.reset()  # then no command: publish nothing (/cmd_twist is free, e.g. for calibration)
             return
         if not self._watchdog_ok(now):
             self._stop()
@@ -127,10 +131,12 @@ class AdmittanceController(Node):
             self._mode = mode
             self.get_logger().info("force beyond the band: the force command" if mode == FORCE else
                                    "force inside the band: the nominal twist")
-        self._publish(twist)
+        self._publish(twist, msg.header.stamp)
 
     def _on_nominal(self, msg: TwistStamped) -> None:
         now = time.monotonic()
+        if self._mode == STOPPED:
+            self._mode = None
         v, w = msg.twist.linear, msg.twist.angular
         twist = np.array([v.x, v.y, v.z, w.x, w.y, w.z])
         if msg.header.frame_id != BASE_FRAME:
@@ -170,9 +176,11 @@ class AdmittanceController(Node):
         self._mode = None
         self._publish(ZERO)
 
-    def _publish(self, twist: np.ndarray) -> None:
+    def _publish(self, twist: np.ndarray, stamp=None) -> None:
+        """``stamp``: that of the F/T sample the twist answers (the latency from the sensor to the
+        command is then readable downstream); the node's clock when None."""
         msg = TwistStamped()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         msg.header.frame_id = BASE_FRAME
         t = msg.twist
         t.linear.x, t.linear.y, t.linear.z = float(twist[0]), float(twist[1]), float(twist[2])

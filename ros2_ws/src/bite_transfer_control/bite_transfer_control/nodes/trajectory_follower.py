@@ -6,7 +6,8 @@ watchdog FAULT or silence, a lost mouth, or a force over the hard limit.
     python -m bite_transfer_control.nodes.trajectory_follower --print-config
 
 In: /ee_pose, /mouth_state, /watchdog/status, /ft_sensor/compensated.  Out: /cmd_twist_nominal
-(TwistStamped, fork_tip twist in base, at ``rate`` while a bite runs; the admittance controller
+(TwistStamped, fork_tip twist in base, one per compensated F/T sample (500 Hz; at most ``rate``)
+while a bite runs, and at 100 Hz from a timer when that stream is silent; the admittance controller
 turns it into /cmd_twist), /transfer_active (std_msgs/Bool, latched: the watchdog then watches
 the mouth), /diagnostics (the loop's achieved rate).  The logic is bite_execution.py; this node
 converts messages.  The action runs as a coroutine on the one executor thread: the control
@@ -37,6 +38,7 @@ from bite_transfer_control import trajectory_follower_params as tp
 from bite_transfer_control.bite_execution import BiteExecution, Outcome, check_plan
 from bite_transfer_control.rates import RateMeter
 
+SUPERVISION_PERIOD = 0.01  # [s] tick at least this often while a bite runs (the F/T stream silent)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -63,6 +65,7 @@ class TrajectoryFollowerNode(Node):
         self._mouth_seen = -math.inf     # last detected mouth [monotonic s]
         self._mouth_hidden = False       # the latest /mouth_state said "not detected"
         self._mouth_jump = 0.0           # [m] largest mouth step between messages since the last tick
+        self._stale_pending = False      # a tick found a stream stale once (see _stale)
         self._watchdog = (False, -math.inf)  # (fault, monotonic time)
         self._force = (math.nan, -math.inf)
         self._active = None  # (goal_handle, BiteExecution, Future)
@@ -80,7 +83,9 @@ class TrajectoryFollowerNode(Node):
         self.active_pub.publish(Bool(data=False))
         self._server = ActionServer(self, ExecuteBite, "/execute_bite", self._execute,
                                     goal_callback=self._on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT)
-        self.create_timer(1.0 / self.rate, self._tick)
+        # the loop is clocked by the sensor: a tick per compensated F/T sample (at most ``rate``),
+        # and a supervision timer that ticks when the stream is silent, so the checks still run
+        self.create_timer(SUPERVISION_PERIOD, self._supervise)
         self.create_timer(1.0, self._diagnostics)
 
     def _reload(self) -> None:
@@ -108,7 +113,29 @@ class TrajectoryFollowerNode(Node):
 
     def _on_force(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
-        self._force = (math.sqrt(f.x * f.x + f.y * f.y + f.z * f.z), time.monotonic())
+        now = time.monotonic()
+        self._force = (math.sqrt(f.x * f.x + f.y * f.y + f.z * f.z), now)
+        if self._active is not None and (self._last_tick is None or now - self._last_tick >= 0.8 / self.rate):
+            self._tick()
+
+    def _supervise(self) -> None:
+        if self._active is not None and (self._last_tick is None or
+                                         time.monotonic() - self._last_tick >= SUPERVISION_PERIOD):
+            self._tick()
+
+    def _stale(self, now: float) -> bool:
+        """A stream older than its timeout, judged twice: rclpy runs the callbacks found ready in one
+        wait as a batch, so after a long callback (or a stall) a tick can run before messages
+        already waiting were taken.  The first stale verdict only skips the tick; the next tick
+        (2-10 ms later, after a new wait took those messages) decides."""
+        lim = self.limits
+        stale = (now - self._watchdog[1] > lim.watchdog_timeout or now - self._force[1] > lim.force_timeout
+                 or now - self._mouth_seen > lim.mouth_timeout)
+        if stale and not self._stale_pending:
+            self._stale_pending = True
+            return True
+        self._stale_pending = False
+        return False
 
     # --- the action ---------------------------------------------------------------------
     def _on_goal(self, _request) -> GoalResponse:
@@ -176,6 +203,8 @@ class TrajectoryFollowerNode(Node):
             return
         goal_handle, execution, done = self._active
         now = time.monotonic()
+        if self._stale(now):
+            return
         dt = 1.0 / self.rate if self._last_tick is None else min(max(now - self._last_tick, 1e-4), 0.05)
         self._last_tick = now
         self.loop_rate.tick("control")

@@ -136,7 +136,9 @@ class SimLoop:
         if frame_id not in BASE_FRAMES:
             c.dropped_frame += 1
             return f"frame '{frame_id}' is not base"
-        age = self.now - stamp
+        # against the clock now: on the wall clock, the time itself (after a stall the physics
+        # thread may not have moved self.now on yet); under sim time, the last step's stamp
+        age = (self.now if self.rates.use_sim_time else time.time()) - stamp
         if abs(age) > self.rates.command_timeout:
             c.dropped_stale += 1
             return f"stamp {age * 1e3:+.0f} ms from the clock (limit {self.rates.command_timeout * 1e3:.0f} ms)"
@@ -169,13 +171,15 @@ class SimLoop:
             self._ready.set()
             return
         r = self.rates
-        self.origin = 0.0 if r.use_sim_time else time.time()
         every = {name: r.every(getattr(r, name)) for name in ("ft", "state", "mouth", "camera", "clock")}
         every["diagnostics"] = r.every(1.0)
-        self.now = self.origin
-        self._sink.food(self.now, self.world)
-        self._ready.set()
+        self.now = 0.0 if r.use_sim_time else time.time()
+        self._sink.food(self.now, self.world)  # the first publish of a type can take tens of ms
+        # the clock's origin and the pacing's start are one instant (else the stamps carry the gap)
         wall0 = time.monotonic()
+        self.origin = 0.0 if r.use_sim_time else time.time()
+        self.now = self.origin
+        self._ready.set()
         try:
             while not self._stop.is_set():
                 self._serve_calls()
@@ -221,18 +225,21 @@ class SimLoop:
         cmd = self._cmd
         twist = cmd[0] if cmd is not None and t - cmd[1] <= self.rates.command_timeout else None
         w.head_offset = np.asarray(f.head_jerk, dtype=float)
-        out = w.step(twist, self.dt, t)
+        # the world senses (contacts, the person, the F/T model) only on the steps that publish F/T
+        sense = not every["ft"] or k % every["ft"] == 0
+        out = w.step(twist, self.dt, t, sense=sense)
         c.steps += 1
-        for contact in out.contacts:
-            c.contacts[contact.place] += 1
         now = self.now
-        if out.bite is not None:
-            c.bites += 1
-            sink.bite(now, out.bite, w)
-            sink.food(now, w)
+        if out is not None:
+            for contact in out.contacts:
+                c.contacts[contact.place] += 1
+            if out.bite is not None:
+                c.bites += 1
+                sink.bite(now, out.bite, w)
+                sink.food(now, w)
         if every["clock"] and k % every["clock"] == 0 and self.rates.use_sim_time:
             sink.clock(now)
-        if every["ft"] and k % every["ft"] == 0:
+        if out is not None and every["ft"] and k % every["ft"] == 0:
             self._ft(now, t, out.force, out.torque)
         self._release_delayed()
         if every["state"] and k % every["state"] == 0:

@@ -203,9 +203,11 @@ class SimWorld:
             p.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=self.client)
 
     # --- the step -----------------------------------------------------------------------
-    def step(self, twist, dt: float, t: float) -> StepOutput:
+    def step(self, twist, dt: float, t: float, sense: bool = True) -> StepOutput | None:
         """Advance by dt [s] to sim time t [s] under the fork_tip twist (6,) [m/s, rad/s, base]
-        (None: hold still).  Returns the raw F/T reading, the contacts and a bite if one happened."""
+        (None: hold still).  With ``sense``: also the contacts, the person and the F/T reading
+        (the raw wrench, the contacts, a bite if one happened); without (a step between two F/T
+        samples): only the arm moves, and None is returned."""
         prm = self.params
         if twist is None:
             tw = np.zeros(6)
@@ -214,6 +216,8 @@ class SimWorld:
             tw = np.concatenate([_clamp(tw[:3], prm.max_linear_speed), _clamp(tw[3:], prm.max_angular_speed)])
         self.arm.step(tw, dt)
         self.T_base_fork = self.arm.fork_pose()
+        if not sense:
+            return None
         self.T_base_mouth = self.person.mouth_pose(t, self.head_offset)
         self._place(self._head_body, self.T_base_mouth)
         self._place(self._fork_body, self.T_base_fork)
@@ -221,10 +225,14 @@ class SimWorld:
         if t_base_food is not None:
             self._place(self._food_body, t_base_food)
         contacts = self._contacts()
-        event = self._person(t, dt, t_base_food)
+        event = self._person(t, self._since_sense(t), t_base_food)
         f_ext, tau_ext = self._external_wrench(contacts, t, t_base_food)
         force, torque = self.arm.ft_raw(f_ext, external_torque=tau_ext)
         return StepOutput(force, torque, contacts, event)
+
+    def _since_sense(self, t: float) -> float:
+        last, self._last_sense = getattr(self, "_last_sense", t), t
+        return t - last
 
     def _contacts(self) -> list[Contact]:
         tip = self.T_base_fork[:3, 3]

@@ -3,6 +3,7 @@ and shutdown however it ends (house style 4: try/finally with rclpy.try_shutdown
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 from collections.abc import Callable
@@ -40,6 +41,10 @@ def run_node(make_node: Callable[[], object], node_name: str, config_yaml: Calla
                 rclpy.exceptions.InvalidParameterTypeException) as exc:
             print(f"{node_name}: invalid parameter: {exc}", file=sys.stderr, flush=True)
             raise SystemExit(EXIT_INVALID_PARAMETER) from None
+        # Everything built so far (rclpy, numpy, scipy, the node) is long-lived: out of the
+        # collector's reach, a full collection no longer walks it (tens of ms, a stalled loop)
+        gc.collect()
+        gc.freeze()
         executor = make_executor()
         executor.add_node(node)
         try:

@@ -1,0 +1,331 @@
+"""The control graph in separate processes, for system tests, the fault matrix and the benchmark.
+
+``ControlGraph`` starts fake_hardware (camera off by default: the control loops need the CPU),
+ft_compensator, admittance_controller, watchdog and trajectory_follower, each as
+``python -m bite_transfer_control.nodes.<node>`` in its own process group (this shell's
+ROS_DOMAIN_ID), with the mouth taken from the fake hardware's ground truth (/sim/mouth_state
+remapped to /mouth_state: the stand-in for the mouth tracker until perception runs).
+``GraphClient`` is this process's node: it calibrates (CalibrateFT), sends bites
+(ExecuteBite), sets fault parameters, calls the watchdog's services, and records /cmd_twist,
+/joint_states, /ee_pose and /watchdog/status with arrival times, spinning in its own thread.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from bite_transfer_core.transforms import matrix_to_quat, pose_to_matrix
+from bite_transfer_msgs.action import CalibrateFT, ExecuteBite
+from bite_transfer_msgs.msg import BitePlan, MouthState
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Pose, PoseStamped, TwistStamped, WrenchStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+TOPICS = {  # topic: (type, reliable)
+    "/cmd_twist": (TwistStamped, True), "/joint_states": (JointState, False), "/ee_pose": (PoseStamped, False),
+    "/watchdog/status": (DiagnosticArray, False), "/sim/mouth_state": (MouthState, False),
+    "/ft_sensor/compensated": (WrenchStamped, False),
+}
+NODES = ("fake_hardware", "ft_compensator", "admittance_controller", "watchdog", "trajectory_follower")
+MOUTH_REMAP = ["-r", "/mouth_state:=/sim/mouth_state"]
+CONTROL_NODES = ("ft_compensator", "admittance_controller", "watchdog", "trajectory_follower")
+CONTROL_NICE = -5  # the control nodes ahead of the simulated robot and the test client, where allowed
+
+
+def _boost() -> None:
+    """In the child before exec: on a robot the controllers have their own cores; here the control
+    nodes share two cores with the simulated hardware and the test client, so they get priority
+    (needs CAP_SYS_NICE, e.g. root; without it they run at the normal priority)."""
+    try:
+        os.nice(CONTROL_NICE)
+    except OSError:
+        pass
+
+
+def node_argv(name: str, *ros_args: str) -> list[str]:
+    argv = [sys.executable, "-m", f"bite_transfer_control.nodes.{name}"]
+    return argv + (["--ros-args", *ros_args] if ros_args else [])
+
+
+class ControlGraph:
+    """The five processes; ``start()``, ``kill(name)``, ``restart(name)``, ``stop()``."""
+
+    def __init__(self, calibration_file: str, log_dir: str, camera: bool = False, extra: dict | None = None):
+        self.args = {
+            "fake_hardware": [] if camera else ["-p", "camera_rate:=0.0"],
+            "ft_compensator": ["-p", f"calibration_file:={calibration_file}"],
+            "admittance_controller": [],
+            "watchdog": list(MOUTH_REMAP),
+            "trajectory_follower": list(MOUTH_REMAP),
+        }
+        for name, more in (extra or {}).items():
+            self.args[name] = self.args[name] + list(more)
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, names: Sequence[str] = NODES) -> None:
+        os.makedirs(self.log_dir, exist_ok=True)
+        for name in names:
+            log = open(os.path.join(self.log_dir, f"{name}.log"), "a")
+            boost = _boost if name in CONTROL_NODES else None
+            self.procs[name] = subprocess.Popen(node_argv(name, *self.args[name]), stdout=log, stderr=subprocess.STDOUT,
+                                                start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                                                preexec_fn=boost)
+
+    def alive(self) -> dict[str, bool]:
+        return {n: p.poll() is None for n, p in self.procs.items()}
+
+    def kill(self, name: str) -> float:
+        """SIGKILL one node; the monotonic time it was sent."""
+        t = time.monotonic()
+        os.killpg(self.procs[name].pid, signal.SIGKILL)
+        self.procs[name].wait(5.0)
+        return t
+
+    def restart(self, name: str) -> None:
+        self.start([name])
+
+    def stop(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        for p in self.procs.values():
+            try:
+                p.wait(8.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5.0)
+
+    def log(self, name: str) -> str:
+        with open(os.path.join(self.log_dir, f"{name}.log")) as f:
+            return f.read()
+
+
+def _param(name: str, value) -> Parameter:
+    pv = ParameterValue()
+    if isinstance(value, bool):
+        pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, (list, tuple)):
+        pv.type, pv.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, [float(x) for x in value]
+    else:
+        pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
+    return Parameter(name=name, value=pv)
+
+
+def pose_of(msg_pose) -> np.ndarray:
+    p, o = msg_pose.position, msg_pose.orientation
+    return pose_to_matrix(np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]))
+
+
+def pose_msg(t: np.ndarray) -> Pose:
+    m = Pose()
+    m.position.x, m.position.y, m.position.z = (float(x) for x in t[:3, 3])
+    m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = (float(x) for x in matrix_to_quat(t[:3, :3]))
+    return m
+
+
+class GraphClient:
+    """This process's node on the graph (see the module docstring); rclpy must be initialised."""
+
+    def __init__(self, rclpy_module, name: str = "control_graph_client"):
+        self.node = rclpy_module.create_node(name)
+        n = self.node
+        self.lock = threading.Lock()
+        self.logs: dict[str, list] = {k: [] for k in TOPICS}
+        # only /cmd_twist is always recorded; the others while watched (watch/unwatch, and latest()
+        # subscribes for a moment): on 2 cores every Python subscriber takes CPU from the graph
+        self._subs: dict[str, object] = {}
+        self.watch("/cmd_twist")
+        self.execute = ActionClient(n, ExecuteBite, "/execute_bite")
+        self.calibrate = ActionClient(n, CalibrateFT, "/calibrate_ft")
+        self.estop_client = n.create_client(Trigger, "/watchdog/estop")
+        self.reset_client = n.create_client(Trigger, "/watchdog/reset")
+        self.sim_reset = n.create_client(Trigger, "/sim/reset")
+        self.hw_params = n.create_client(SetParameters, "/fake_hardware/set_parameters")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(n)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def _recorder(self, topic):
+        def record(msg):
+            t = time.monotonic()
+            with self.lock:
+                self.logs[topic].append((t, msg))
+                if len(self.logs[topic]) > 20000:
+                    del self.logs[topic][:10000]
+        return record
+
+    def watch(self, *topics: str) -> None:
+        """Record these topics (of TOPICS) from now on."""
+        for topic in topics:
+            if topic not in self._subs:
+                typ, reliable = TOPICS[topic]
+                qos = QoSProfile(depth=50) if reliable else qos_profile_sensor_data
+                self._subs[topic] = self.node.create_subscription(typ, topic, self._recorder(topic), qos)
+
+    def unwatch(self, *topics: str) -> None:
+        for topic in topics:
+            sub = self._subs.pop(topic, None)
+            if sub is not None:
+                self.node.destroy_subscription(sub)
+
+    def watch_force(self, on: bool = True) -> None:
+        """Record /ft_sensor/compensated (or stop recording it)."""
+        (self.watch if on else self.unwatch)("/ft_sensor/compensated")
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+    # --- reading ----------------------------------------------------------------------------
+    def since(self, topic: str, t0: float) -> list:
+        with self.lock:
+            return [(t, m) for t, m in self.logs[topic] if t >= t0]
+
+    def latest(self, topic: str, timeout: float = 10.0):
+        """(arrival time, message) of the newest message; a topic not watched is watched until one
+        arrives (a fresh one)."""
+        watched = topic in self._subs
+        since = -math.inf if watched else time.monotonic()
+        self.watch(topic)
+        try:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                with self.lock:
+                    if self.logs[topic] and self.logs[topic][-1][0] >= since:
+                        return self.logs[topic][-1]
+                time.sleep(0.005)
+            raise TimeoutError(f"nothing on {topic} within {timeout} s")
+        finally:
+            if not watched:
+                self.unwatch(topic)
+
+    def watchdog_level(self) -> tuple[bytes, str, float]:
+        t, msg = self.latest("/watchdog/status", 5.0)
+        st = next(s for s in msg.status if s.name == "watchdog")
+        return st.level, st.message, time.monotonic() - t
+
+    # --- acting -----------------------------------------------------------------------------
+    def wait(self, future, timeout: float):
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.002)
+        if not future.done():
+            raise TimeoutError(f"no answer within {timeout} s")
+        return future.result()
+
+    def on_executor(self, fn, timeout: float = 10.0):
+        """fn() run on the executor's thread, its return value.  rclpy's ActionClient registers a
+        goal's future after sending the request: called from another thread, the answer can be
+        taken first and dropped ("Ignoring unexpected goal response")."""
+        task = self.executor.create_task(fn)
+        self.executor.wake()
+        return self.wait(task, timeout)
+
+    def trigger(self, client, timeout: float = 5.0):
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"{client.srv_name} not available")
+        return self.wait(client.call_async(Trigger.Request()), timeout)
+
+    def set_hw(self, **values) -> float:
+        """Set fake_hardware parameters; the monotonic time the answer came (the fault is in effect)."""
+        if not self.hw_params.wait_for_service(timeout_sec=5.0):
+            raise TimeoutError("/fake_hardware/set_parameters not available")
+        req = SetParameters.Request(parameters=[_param(k, v) for k, v in values.items()])
+        res = self.wait(self.hw_params.call_async(req), 5.0)
+        if not all(r.successful for r in res.results):
+            raise RuntimeError(f"fake_hardware refused {values}: {[r.reason for r in res.results]}")
+        return time.monotonic()
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        """Every server up and the watchdog publishing."""
+        deadline = time.monotonic() + timeout
+        for client in (self.execute, self.calibrate):
+            if not client.wait_for_server(timeout_sec=max(0.1, deadline - time.monotonic())):
+                raise TimeoutError(f"{client._action_name} not available")
+        self.latest("/watchdog/status", max(0.1, deadline - time.monotonic()))
+        self.latest("/ee_pose", max(0.1, deadline - time.monotonic()))
+
+    def reset_watchdog(self, timeout: float = 5.0) -> str:
+        deadline = time.monotonic() + timeout
+        res = None
+        while time.monotonic() < deadline:
+            res = self.trigger(self.reset_client)
+            if res.success:
+                level, _, _ = self.watchdog_level()
+                if level in (DiagnosticStatus.OK, DiagnosticStatus.WARN):
+                    return ""
+            time.sleep(0.1)
+        raise RuntimeError(f"watchdog reset refused: {res.message if res else 'no answer'}")
+
+    def run_calibration(self, num_poses: int = 8, timeout: float = 120.0):
+        goal = CalibrateFT.Goal(num_poses=num_poses)
+        handle = self.wait(self.on_executor(lambda: self.calibrate.send_goal_async(goal)), 10.0)
+        if not handle.accepted:
+            raise RuntimeError("CalibrateFT goal rejected")
+        return self.wait(self.result_future(handle), timeout).result
+
+    def straight_plan(self, length: float = 0.06, n: int = 10) -> tuple[BitePlan, MouthState]:
+        """A plan from the fork's pose now straight toward the mouth (along the mouth's -z),
+        orientation kept, and the mouth it is for (the ground truth now)."""
+        fork = pose_of(self.latest("/ee_pose")[1].pose)
+        mouth_msg = self.latest("/sim/mouth_state")[1]
+        mouth = pose_of(mouth_msg.pose)
+        plan = BitePlan()
+        plan.header.frame_id = "base"
+        plan.method = "straight"
+        for s in np.linspace(0.0, length, n):
+            t = fork.copy()
+            t[:3, 3] = fork[:3, 3] - mouth[:3, 2] * s
+            plan.fork_poses.append(pose_msg(t))
+        return plan, mouth_msg
+
+    def send_bite(self, plan: BitePlan, mouth: MouthState, retract: float = 0.0):
+        goal = ExecuteBite.Goal(plan=plan, mouth=mouth, retract_distance=float(retract))
+        return self.send_goal(goal)
+
+    def send_goal(self, goal, accept: bool = True):
+        """Send an ExecuteBite goal (on the executor's thread); its handle."""
+        handle = self.wait(self.on_executor(lambda: self.execute.send_goal_async(goal)), 10.0)
+        if accept and not handle.accepted:
+            raise RuntimeError("ExecuteBite goal rejected")
+        return handle
+
+    def result_future(self, handle):
+        return self.on_executor(handle.get_result_async)
+
+    def cancel(self, handle):
+        return self.on_executor(handle.cancel_goal_async)
+
+    def first_zero_twist(self, t0: float) -> float | None:
+        """Arrival time of the first all-zero /cmd_twist at or after t0 (None: none)."""
+        for t, m in self.since("/cmd_twist", t0):
+            tw = m.twist
+            if not any((tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z)):
+                return t
+        return None
+
+    def arm_still(self, t0: float) -> float | None:
+        """Arrival time of the first /joint_states at or after t0 with every velocity zero."""
+        for t, m in self.since("/joint_states", t0):
+            if m.velocity and max(abs(v) for v in m.velocity) < 1e-9:
+                return t
+        return None

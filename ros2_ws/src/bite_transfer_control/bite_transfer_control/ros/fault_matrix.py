@@ -1,0 +1,236 @@
+"""The fault matrix: every fault injected during an ExecuteBite, and how fast the arm stops.
+
+    python -m bite_transfer_control.ros.fault_matrix [--reps 5] [--out docs/results] [--rows ft_stop,estop]
+
+Starts the control graph (ros/control_graph.py: fake_hardware without camera, ft_compensator,
+admittance_controller, watchdog, trajectory_follower), calibrates the F/T sensor, then per row
+and repetition: resets the simulation and the watchdog, sends a bite (a straight 6 cm path
+toward the mouth at 0.05 m/s), injects the fault 0.4 s in, and measures the time from the
+injection to the first zero twist on /cmd_twist (what the fake hardware receives; for the
+killed follower, which can send nothing, to the first /joint_states with every velocity
+zero: the hardware's command timeout), the goal's final status, and that every node is alive
+afterwards (a killed node is restarted).  Prints a table (median and max latency per row) and
+writes ``fault_matrix.md`` and ``fault_matrix.json`` to ``--out``.  Exit status 0 when every
+row stopped within its bound, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+
+from std_srvs.srv import Trigger
+
+BOUND = 0.100            # [s] every row must stop the arm within this
+HARDWARE_BOUND = 0.150   # [s] ... except the killed follower: the fake hardware's command timeout
+INJECT_AFTER = 0.4       # [s] into the bite
+
+
+@dataclass
+class Row:
+    name: str
+    what: str
+    expected: tuple[str, ...]  # acceptable final statuses ("" when the goal cannot end: its server died)
+    bound: float = BOUND
+
+
+ROWS = (
+    Row("ft_stop", "F/T stream stopped (fault_ft_stop)", ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
+    Row("ft_freeze", "F/T values frozen (fault_ft_freeze)", ("ABORTED_WATCHDOG",)),
+    Row("ft_spike", "20 N force spike, over the 3 N hard limit (fault_ft_spike)",
+        ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
+    Row("ft_nan", "NaN wrench (fault_ft_nan)", ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
+    Row("estop", "e-stop called (/watchdog/estop)", ("ABORTED_WATCHDOG",)),
+    Row("watchdog_killed", "watchdog process killed (SIGKILL)", ("ABORTED_WATCHDOG",)),
+    Row("follower_killed", "follower process killed (SIGKILL): the hardware's command timeout", ("",),
+        HARDWARE_BOUND),
+    Row("mouth_lost", "mouth lost mid-transfer (fault_mouth_hidden)", ("MOUTH_LOST", "ABORTED_WATCHDOG")),
+    Row("cancel", "goal cancelled", ("CANCELED",)),
+    Row("head_jerk", "head jerked by 5 cm toward the robot (fault_head_jerk)",
+        ("MOUTH_LOST", "ABORTED_WATCHDOG", "ABORTED_FORCE")),
+)
+
+CLEAR = {"ft_stop": {"fault_ft_stop": False}, "ft_freeze": {"fault_ft_freeze": False},
+         "ft_spike": {"fault_ft_spike": 0.0}, "ft_nan": {"fault_ft_nan": False},
+         "mouth_lost": {"fault_mouth_hidden": False}, "head_jerk": {"fault_head_jerk": [0.0, 0.0, 0.0]}}
+
+
+@dataclass
+class Trial:
+    row: str
+    latency: float | None   # [s]
+    status: str
+    alive: bool
+    message: str = ""
+
+
+@dataclass
+class RowResult:
+    row: str
+    what: str
+    bound: float
+    trials: list = field(default_factory=list)
+
+    @property
+    def latencies(self) -> list[float]:
+        return [t.latency for t in self.trials if t.latency is not None]
+
+    @property
+    def ok(self) -> bool:
+        row = next(r for r in ROWS if r.name == self.row)
+        return bool(self.trials) and all(
+            t.latency is not None and t.latency <= self.bound and t.status in row.expected and t.alive
+            for t in self.trials)
+
+
+def status_name(code: int) -> str:
+    from bite_transfer_msgs.action import ExecuteBite
+
+    names = {getattr(ExecuteBite.Result, n): n for n in ("SUCCEEDED", "ABORTED_FORCE", "ABORTED_WATCHDOG",
+                                                         "MOUTH_LOST", "CANCELED", "INVALID")}
+    return names.get(code, str(code))
+
+
+def inject(row: str, graph, client, handle) -> float:
+    """Inject the row's fault; the monotonic time it took effect."""
+    if row in ("ft_stop", "ft_freeze", "ft_nan", "mouth_lost"):
+        key = {"mouth_lost": "fault_mouth_hidden"}.get(row, f"fault_{row}")
+        return client.set_hw(**{key: True})
+    if row == "ft_spike":
+        return client.set_hw(fault_ft_spike=20.0)
+    if row == "head_jerk":
+        return client.set_hw(fault_head_jerk=[-0.05, 0.0, 0.0])
+    if row == "estop":
+        t = time.monotonic()
+        client.estop_client.call_async(Trigger.Request())
+        return t
+    if row in ("watchdog_killed", "follower_killed"):
+        return graph.kill(row.split("_")[0] if row == "watchdog_killed" else "trajectory_follower")
+    if row == "cancel":
+        t = time.monotonic()
+        client.executor.create_task(handle.cancel_goal_async)
+        client.executor.wake()
+        return t
+    raise ValueError(f"unknown row {row}")
+
+
+def run_trial(row: Row, graph, client) -> Trial:
+    client.trigger(client.sim_reset)
+    time.sleep(0.3)
+    client.reset_watchdog()
+    plan, mouth = client.straight_plan()
+    handle = client.send_bite(plan, mouth)
+    result_future = client.result_future(handle)
+    time.sleep(INJECT_AFTER)
+    if result_future.done():
+        return Trial(row.name, None, status_name(result_future.result().result.status), all(graph.alive().values()),
+                     "the bite ended before the fault: " + result_future.result().result.message)
+    if row.name == "follower_killed":
+        client.watch("/joint_states")
+    t_inject = inject(row.name, graph, client, handle)
+    time.sleep(0.5)
+    if row.name == "follower_killed":
+        t_stop = client.arm_still(t_inject)
+        client.unwatch("/joint_states")
+    else:
+        t_stop = client.first_zero_twist(t_inject)
+    status, message = "", ""
+    if row.name != "follower_killed":
+        try:
+            res = client.wait(result_future, 3.0).result
+            status, message = status_name(res.status), res.message
+        except TimeoutError:
+            status, message = "NO_RESULT", "the goal did not end"
+    alive = graph.alive()
+    killed = {"watchdog_killed": "watchdog", "follower_killed": "trajectory_follower"}.get(row.name)
+    others_alive = all(v for n, v in alive.items() if n != killed)
+    if row.name in CLEAR:
+        client.set_hw(**CLEAR[row.name])
+    if killed:
+        graph.restart(killed)
+        client.wait_ready(30.0)
+        time.sleep(1.0)
+    return Trial(row.name, None if t_stop is None else t_stop - t_inject, status, others_alive, message)
+
+
+def run(reps: int, rows=ROWS, log_dir: str | None = None, progress=print) -> list[RowResult]:
+    import rclpy
+
+    from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient
+
+    log_dir = log_dir or tempfile.mkdtemp(prefix="fault_matrix_")
+    graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir)
+    own = not rclpy.ok()
+    if own:
+        rclpy.init()
+    client = GraphClient(rclpy, "fault_matrix")
+    results = [RowResult(r.name, r.what, r.bound) for r in rows]
+    try:
+        graph.start()
+        client.wait_ready(60.0)
+        progress("fault_matrix: calibrating the F/T sensor ...")
+        cal = client.run_calibration()
+        progress(f"fault_matrix: calibrated: mass {cal.mass * 1e3:.1f} g (status {cal.status}: {cal.message})")
+        if cal.status != 0:
+            raise RuntimeError(f"the F/T calibration failed: {cal.message}")
+        for rep in range(reps):
+            for row, res in zip(rows, results):
+                trial = run_trial(row, graph, client)
+                res.trials.append(trial)
+                lat = "none" if trial.latency is None else f"{trial.latency * 1e3:.0f} ms"
+                progress(f"fault_matrix: rep {rep + 1}/{reps} {row.name}: stop after {lat}, {trial.status or '-'}, "
+                         f"nodes alive {trial.alive} {trial.message}")
+    finally:
+        client.close()
+        graph.stop()
+        if own:
+            rclpy.try_shutdown()
+    return results
+
+
+def table(results: list[RowResult]) -> str:
+    lines = ["| fault | stop latency median [ms] | max [ms] | bound [ms] | final status | nodes alive | n | ok |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lat = r.latencies
+        med = f"{statistics.median(lat) * 1e3:.0f}" if lat else "-"
+        mx = f"{max(lat) * 1e3:.0f}" if lat else "-"
+        statuses = ", ".join(sorted({t.status or "(no result: server killed)" for t in r.trials}))
+        alive = all(t.alive for t in r.trials)
+        lines.append(f"| {r.what} | {med} | {mx} | {r.bound * 1e3:.0f} | {statuses} | {alive} | {len(r.trials)} | "
+                     f"{'yes' if r.ok else 'NO'} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--out", help="write fault_matrix.md and fault_matrix.json here")
+    ap.add_argument("--rows", help="comma-separated row names (default: all)")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rows = ROWS if not args.rows else tuple(r for r in ROWS if r.name in args.rows.split(","))
+    results = run(args.reps, rows)
+    text = table(results)
+    print(f"\nfault matrix, {args.reps} repetitions, {os.cpu_count()} cores:\n{text}")
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "fault_matrix.md"), "w") as f:
+            f.write(f"# Fault matrix ({args.reps} repetitions per row; "
+                    f"`python -m bite_transfer_control.ros.fault_matrix --reps {args.reps} --out DIR`)\n\n"
+                    "Latency: from the injected fault to the first zero twist on /cmd_twist (the killed follower: "
+                    "to the first /joint_states with the arm still).\n\n" + text + "\n")
+        with open(os.path.join(args.out, "fault_matrix.json"), "w") as f:
+            json.dump([{**asdict(r), "ok": r.ok} for r in results], f, indent=2)
+    return 0 if all(r.ok for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,223 @@
+"""The control graph against the fake hardware, in separate processes over DDS (issue #11).
+
+fake_hardware (no camera), ft_compensator, admittance_controller, watchdog and
+trajectory_follower (ros/control_graph.py), the mouth from the fake hardware's ground truth.
+The F/T sensor is calibrated once through /calibrate_ft.  Then: bad ExecuteBite goals are
+refused; a real plan from /plan_bite is followed to within 3 mm and 0.05 rad of its final pose
+relative to the (slowly moving) mouth; pressing the food against the lips, the admittance
+holds the compensated force at the band's edge, and without it the force passes the hard
+limit and the arm is stopped; every row of the fault matrix stops the arm within its bound
+(one repetition here; ``python -m bite_transfer_control.ros.fault_matrix --reps 5`` for the
+figures in docs/results).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from bite_transfer_control.ros import fault_matrix
+from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, node_argv, pose_msg, pose_of
+from bite_transfer_core.transforms import invert_transform, rotation_angle
+from bite_transfer_msgs.action import ExecuteBite
+from bite_transfer_msgs.msg import FoodGeometry
+from bite_transfer_msgs.srv import PlanBite
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosproc import ROOT, process
+
+# On the 2-core machine the five Python nodes, the test and the simulation share the CPU, and a
+# watchdog status now and then comes later than the follower's 80 ms (a safe, spurious stop: see
+# the control README).  A bite that such a stop ended early is run again, at most this often.
+SPURIOUS_RETRIES = 2
+pytestmark = pytest.mark.control_graph
+PLANNER_CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    log_dir = str(tmp_path_factory.mktemp("control_graph"))
+    g = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir)
+    rclpy.init()
+    client = GraphClient(rclpy, "control_graph_test")
+    try:
+        g.start()
+        client.wait_ready(90.0)
+        cal = client.run_calibration()
+        assert cal.status == 0, cal.message
+        client.reset_watchdog()
+        yield g, client
+    finally:
+        client.close()
+        g.stop()
+        rclpy.try_shutdown()
+
+
+def result_of(client, handle, timeout=60.0):
+    return client.wait(client.result_future(handle), timeout).result
+
+
+def fresh_start(client):
+    client.trigger(client.sim_reset)
+    time.sleep(0.3)
+    client.reset_watchdog()
+
+
+def test_bad_goals_are_refused_invalid(graph):
+    g, client = graph
+    fresh_start(client)
+    plan, mouth = client.straight_plan()
+    far = ExecuteBite.Goal(plan=plan, mouth=mouth)
+    t = pose_of(plan.fork_poses[0])
+    t[2, 3] += 0.1
+    far.plan.fork_poses[0] = pose_msg(t)
+    nan = ExecuteBite.Goal(plan=client.straight_plan()[0], mouth=mouth)
+    nan.plan.fork_poses[3].position.y = math.nan
+    empty = ExecuteBite.Goal(mouth=mouth)
+    fast = ExecuteBite.Goal(plan=client.straight_plan()[0], mouth=mouth, max_linear_speed=5.0)
+    for goal, words in ((far, "from the fork now"), (nan, "fork_poses"), (empty, "no waypoints"),
+                        (fast, "max_linear_speed")):
+        handle = client.send_goal(goal, accept=False)
+        res = result_of(client, handle)
+        assert res.status == ExecuteBite.Result.INVALID and words in res.message, res.message
+    assert all(g.alive().values())
+
+
+def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
+    g, client = graph
+    fresh_start(client)
+    node = client.node
+    food = []
+    sub = node.create_subscription(FoodGeometry, "/sim/food_geometry", food.append, LATCHED)
+    planner_argv = [os.path.join(ROOT, ".venv", "bin", "bite-transfer"), "run", "bite_transfer_planner", "planner",
+                    "--ros-args", "--params-file", PLANNER_CONFIG, "-p", "n_samples:=60", "-p", "n_clusters:=6"]
+    with process(planner_argv):
+        plan_client = node.create_client(PlanBite, "/plan_bite")
+        assert plan_client.wait_for_service(timeout_sec=60.0)
+        deadline = time.monotonic() + 5.0
+        while not food and time.monotonic() < deadline:
+            time.sleep(0.05)
+        req = PlanBite.Request(food=food[-1], mouth=client.latest("/sim/mouth_state")[1], method="ce", seed=0)
+        req.start = client.latest("/joint_states")[1]
+        res = client.wait(plan_client.call_async(req), 120.0)
+        assert res.status == PlanBite.Response.SUCCESS, res.message
+    node.destroy_subscription(sub)
+    plan_mouth = pose_of(req.mouth.pose)
+    goal_rel = invert_transform(plan_mouth) @ pose_of(res.plan.fork_poses[-1])
+    client.set_hw(head_motion_amplitude=[0.0, 0.01, 0.005], head_motion_period=12.0)
+    try:
+        for attempt in range(SPURIOUS_RETRIES + 1):
+            handle = client.send_bite(res.plan, req.mouth)
+            out = result_of(client, handle, 90.0)
+            if out.status != ExecuteBite.Result.ABORTED_WATCHDOG or attempt == SPURIOUS_RETRIES:
+                break
+            client.trigger(client.sim_reset)  # back to the start (the plan starts at home)
+            time.sleep(0.5)
+            client.reset_watchdog()
+        assert out.status == ExecuteBite.Result.SUCCEEDED, out.message
+        fork = pose_of(client.latest("/ee_pose")[1].pose)
+        mouth = pose_of(client.latest("/sim/mouth_state")[1].pose)
+        rel = invert_transform(mouth) @ fork
+        assert np.linalg.norm(rel[:3, 3] - goal_rel[:3, 3]) < 0.003
+        assert rotation_angle(rel[:3, :3], goal_rel[:3, :3]) < 0.05
+        assert np.linalg.norm(mouth[:3, 3] - plan_mouth[:3, 3]) > 0.001  # the head moved since the plan
+    finally:
+        client.set_hw(head_motion_amplitude=[0.0, 0.0, 0.0], head_motion_period=0.0)
+        client.trigger(client.sim_reset)
+
+
+def lip_push_plan(client):
+    """A straight plan from the fork now to 7 mm in front of the mouth's centre: the vertical carrot
+    (6 cm tall, the mouth 4.5 cm) meets the upper lip about 1.5 cm before the end."""
+    mouth_msg = client.latest("/sim/mouth_state")[1]
+    mouth = pose_of(mouth_msg.pose)
+    fork = pose_of(client.latest("/ee_pose")[1].pose)
+    plan, _ = client.straight_plan(length=0.0, n=2)
+    plan.fork_poses.clear()
+    end = mouth[:3, 3] + mouth[:3, 2] * 0.007
+    for d in np.linspace(0.0, 1.0, 12):
+        t = fork.copy()
+        t[:3, 3] = fork[:3, 3] + d * (end - fork[:3, 3])
+        plan.fork_poses.append(pose_msg(t))
+    return plan, mouth_msg
+
+
+def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
+    g, client = graph
+    fresh_start(client)
+    client.set_hw(bite_dwell=10.0)
+    client.watch_force()
+    try:
+        plan, mouth = lip_push_plan(client)
+        t0 = time.monotonic()
+        handle = client.send_bite(plan, mouth)
+        time.sleep(6.0)  # the approach (about 4 s) and the push against the lip
+        forces = np.array([[w.wrench.force.x, w.wrench.force.y, w.wrench.force.z]
+                           for _, w in client.since("/ft_sensor/compensated", time.monotonic() - 1.0)])
+        client.cancel(handle)
+        result_of(client, handle, 10.0)
+        magnitude = np.linalg.norm(forces, axis=1)
+        assert len(magnitude) > 200
+        assert np.median(magnitude) == pytest.approx(0.25, abs=0.1)  # the band's edge, F_th
+        assert magnitude.max() < 0.25 + 0.3
+        level, _, _ = client.watchdog_level()
+        assert level == b"\x00" or level == 0  # OK: nothing was over the limit
+        assert client.since("/cmd_twist", t0)
+    finally:
+        client.watch_force(False)
+        client.set_hw(bite_dwell=0.5)
+
+
+def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(graph):
+    g, client = graph
+    fresh_start(client)
+    client.set_hw(bite_dwell=10.0)
+    g.kill("admittance_controller")
+    g.kill("trajectory_follower")
+    g.args["trajectory_follower"] = g.args["trajectory_follower"] + ["-r", "/cmd_twist_nominal:=/cmd_twist"]
+    g.restart("trajectory_follower")
+    client.watch_force()
+    try:
+        client.wait_ready(30.0)
+        time.sleep(1.0)
+        plan, mouth = lip_push_plan(client)
+        handle = client.send_bite(plan, mouth)
+        res = result_of(client, handle, 30.0)
+        assert res.status in (ExecuteBite.Result.ABORTED_WATCHDOG, ExecuteBite.Result.ABORTED_FORCE), res.message
+        forces = [math.hypot(w.wrench.force.x, w.wrench.force.y, w.wrench.force.z)
+                  for _, w in client.since("/ft_sensor/compensated", time.monotonic() - 3.0)]
+        assert max(forces) > 3.0  # the hard limit was passed
+        client.watch("/joint_states")
+        t_end = time.monotonic()
+        time.sleep(0.3)
+        assert client.arm_still(t_end) is not None
+        client.unwatch("/joint_states")
+    finally:
+        client.watch_force(False)
+        g.kill("trajectory_follower")
+        g.args["trajectory_follower"] = g.args["trajectory_follower"][:-2]
+        g.restart("trajectory_follower")
+        g.restart("admittance_controller")
+        client.wait_ready(30.0)
+        time.sleep(1.0)
+        client.set_hw(bite_dwell=0.5)
+
+
+@pytest.mark.parametrize("row", fault_matrix.ROWS, ids=[r.name for r in fault_matrix.ROWS])
+def test_the_fault_matrix_stops_the_arm(graph, row):
+    g, client = graph
+    for _ in range(SPURIOUS_RETRIES + 1):  # a bite that a spurious stop ended before the fault is run again
+        trial = fault_matrix.run_trial(row, g, client)
+        if not trial.message.startswith("the bite ended before the fault"):
+            break
+    assert trial.latency is not None and trial.latency <= row.bound, trial
+    assert trial.status in row.expected, trial
+    assert trial.alive, trial
+
+
+def test_node_argv_runs_the_installed_module():
+    assert node_argv("watchdog", "-p", "rate:=100.0")[-3:] == ["--ros-args", "-p", "rate:=100.0"]
