@@ -40,12 +40,12 @@ from rclpy.task import Future
 
 from bite_transfer_control import calibration_store as store
 from bite_transfer_control import ft_compensator_params as fp
-from bite_transfer_control.calibration_sequence import CalibrationSequence, Outcome, Status
+from bite_transfer_control.calibration_sequence import CalibrationSequence, Outcome, Status, plan
 from bite_transfer_control.ros.fake_hardware_io import LATCHED, sensor_qos, stamp_msg
 from bite_transfer_control.tip_wrench import PoseHistory, tip_wrench
 
 START_POSE_AGE = 0.2  # [s] a calibration starts from an /ee_pose at most this old ...
-START_WAIT = 2.0      # [s] ... waited for this long at most
+START_WAIT = 5.0      # [s] ... waited for this long at most (a node just started may not have one yet)
 STATUS_PERIOD = 1.0   # [s]
 COMPENSATED_DEADLINE = 0.01  # [s] offered on /ft_sensor/compensated (the raw stream's period x 5)
 
@@ -186,6 +186,8 @@ class FTCompensator(Node):
 
     async def _calibrate(self, goal_handle) -> Outcome:
         seq_cfg = fp.sequence_config(ros_params.current_values(self, fp.SCHEMA), goal_handle.request.num_poses)
+        if plan(np.eye(3), seq_cfg.num_poses, seq_cfg.tilt)[0] is None:  # a bad set: INVALID before any wait
+            return Outcome(Status.INVALID, plan(np.eye(3), seq_cfg.num_poses, seq_cfg.tilt)[1])
         self.run = run = _Run(goal_handle, seq_cfg, self.now())
         self.command_timer.reset()  # the timer starts the sequence from a fresh pose, then ticks it
         outcome = await run.done
