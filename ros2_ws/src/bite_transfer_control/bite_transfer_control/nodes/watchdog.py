@@ -29,12 +29,12 @@ import time
 
 from bite_transfer_core.ros import parameters as ros_params
 from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.ros.polling import PolledSubscription
 from bite_transfer_msgs.msg import MouthState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
@@ -46,6 +46,7 @@ from bite_transfer_control.watchdog import FAULT, OK, WARN, Watchdog, WatchdogSt
 FT_DEADLINE = 0.05  # [s] requested of the F/T streams (>= the 10 ms their publishers offer)
 STALL_PERIODS = 2.5  # a tick later than this many periods after the previous one: this process stalled
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, FAULT: DiagnosticStatus.ERROR}
+POLL_DEPTH = 50  # messages kept between two ticks (500 Hz x 5 ms = 2.5; room for a stall of 100 ms)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -87,19 +88,19 @@ class WatchdogNode(Node):
         self.watchdog = Watchdog(wp.build(values))
         self.add_on_set_parameters_callback(ros_params.on_set_callback(self, wp.SCHEMA, wp.build))
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._missed = {"raw_deadline_missed": 0, "compensated_deadline_missed": 0}
+        self._missed: dict = {}  # (deadline events need an executor; the polled streams have none)
         self._last_level = None
         self._period = 1.0 / values["rate"]
         self._last_tick, self._deferred = time.monotonic(), False
         self._pub = self.create_publisher(DiagnosticArray, "/watchdog/status",
                                           QoSProfile(depth=10, deadline=Duration(seconds=2.0 / values["rate"])))
-        ft_qos = best_effort(10, FT_DEADLINE)
-        self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, ft_qos,
-                                 event_callbacks=SubscriptionEventCallbacks(deadline=self._deadline("raw")))
-        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_compensated, ft_qos,
-                                 event_callbacks=SubscriptionEventCallbacks(deadline=self._deadline("compensated")))
+        # the three 500 Hz streams are drained at every tick (core ros/polling.py) rather than one
+        # executor callback per message: a fifth of a core less, and a punctual heartbeat
+        self._raw = PolledSubscription(self, WrenchStamped, "/ft_sensor/raw", best_effort(POLL_DEPTH, FT_DEADLINE))
+        self._compensated = PolledSubscription(self, WrenchStamped, "/ft_sensor/compensated",
+                                               best_effort(POLL_DEPTH, FT_DEADLINE))
+        self._cmds = PolledSubscription(self, TwistStamped, "/cmd_twist", best_effort(POLL_DEPTH))
         self.create_subscription(MouthState, "/mouth_state", self._on_mouth, best_effort(1))
-        self.create_subscription(TwistStamped, "/cmd_twist", self._on_cmd, best_effort(10))
         self.create_subscription(Bool, "/transfer_active", self._on_transfer, LATCHED)
         self.create_service(Trigger, "/watchdog/estop", self._on_estop)
         self.create_service(Trigger, "/watchdog/reset", self._on_reset)
@@ -109,26 +110,21 @@ class WatchdogNode(Node):
                                f"{p.max_torque:g} N m, F/T timeout {p.ft_timeout * 1e3:g} ms")
 
     # --- in -----------------------------------------------------------------------------
-    def _on_raw(self, msg: WrenchStamped) -> None:
-        self.watchdog.on_ft(wrench_values(msg), time.monotonic())
-
-    def _on_compensated(self, msg: WrenchStamped) -> None:
-        self.watchdog.on_ft_compensated(wrench_values(msg), time.monotonic())
+    def _drain(self, now: float) -> None:
+        """Feed the watchdog every F/T sample and command that came since the last tick."""
+        for msg in self._raw.take_all():
+            self.watchdog.on_ft(wrench_values(msg), now)
+        for msg in self._compensated.take_all():
+            self.watchdog.on_ft_compensated(wrench_values(msg), now)
+        for msg in self._cmds.take_all():
+            self.watchdog.on_cmd(twist_values(msg), now)
 
     def _on_mouth(self, msg: MouthState) -> None:
         self.watchdog.on_mouth(msg.detected, time.monotonic())
 
-    def _on_cmd(self, msg: TwistStamped) -> None:
-        self.watchdog.on_cmd(twist_values(msg), time.monotonic())
-
     def _on_transfer(self, msg: Bool) -> None:
         self.watchdog.on_transfer(msg.data)
         self.get_logger().info(f"transfer {'active: the mouth is required' if msg.data else 'ended'}")
-
-    def _deadline(self, stream: str):
-        def missed(info) -> None:
-            self._missed[f"{stream}_deadline_missed"] = int(info.total_count)
-        return missed
 
     def _apply_parameters(self, _params) -> None:
         self.watchdog.params = wp.build(ros_params.current_values(self, wp.SCHEMA))
@@ -136,6 +132,7 @@ class WatchdogNode(Node):
     # --- out ----------------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        self._drain(now)
         stalled = now - self._last_tick > STALL_PERIODS * self._period
         self._last_tick = now
         if stalled and not self._deferred:
