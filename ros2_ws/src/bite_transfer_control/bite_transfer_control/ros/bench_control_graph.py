@@ -82,12 +82,18 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.monotonic()
         active.set()
         windows = []
+        outcomes: dict[int, int] = {}
         while time.monotonic() - t0 < args.seconds:
+            try:
+                client.reset_watchdog(2.0)  # a spurious fault of the last bite must not end this one
+            except RuntimeError as exc:
+                print(f"bench_control_graph: {exc}", flush=True)
             plan, mouth = client.straight_plan(length=0.08)
             start = time.monotonic()
             handle = client.send_bite(plan, mouth, retract=0.08)
             res = client.wait(client.result_future(handle), 30.0).result
             windows.append((start, time.monotonic()))
+            outcomes[res.status] = outcomes.get(res.status, 0) + 1
             print(f"bench_control_graph: bite {len(windows)}: status {res.status} ({res.message})", flush=True)
         active.clear()
         wall = time.monotonic() - t0
@@ -107,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     f_med, f_p1 = _rates(nominal_times)
     a_med, a_p1 = _rates([t for t, _ in cmd])
     print(f"\ncontrol graph, {os.cpu_count()} cores, camera {'on' if args.camera else 'off'}, {wall:.1f} s of bites")
+    print(f"  bites by ExecuteBite status (0 SUCCEEDED, 2 ABORTED_WATCHDOG, ...): {dict(sorted(outcomes.items()))}")
     print(f"  follower loop (/cmd_twist_nominal): median {f_med:.0f} Hz, 1st percentile {f_p1:.0f} Hz")
     print(f"  admittance loop (/cmd_twist):       median {a_med:.0f} Hz, 1st percentile {a_p1:.0f} Hz")
     if len(latency):
