@@ -192,7 +192,7 @@ def onset(log, fault: str) -> float:
                                          ("fault_ft_nan", "FT_INVALID")])
 def test_each_ft_fault_is_an_error_within_100_ms_and_reset_waits_for_its_end(wd, fault, code):
     m = wd.mark("/watchdog/status")
-    m_raw = wd.mark("/ft_sensor/raw")
+    m_raw = max(0, wd.mark("/ft_sensor/raw") - 5)  # a few before: a stop may leave none after the mark
     assert wd.set(**{fault: True})[0].successful
     acknowledged = time.time()
     try:
