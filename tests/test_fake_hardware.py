@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import rclpy
 from bite_transfer_control.ros.camera_publisher import CAMERA_QOS
+from bite_transfer_control.ros.control_graph import parameter
 from bite_transfer_core.geometry.cut import volume_inside
 from bite_transfer_core.geometry.foods import food_from_mesh
 from bite_transfer_core.ros.time import to_seconds
@@ -28,7 +29,6 @@ from bite_transfer_msgs.msg import BiteEvent, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import SetFood, SetPerson
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -171,16 +171,7 @@ class Probe:
         return future.result()
 
     def set(self, **values) -> list:
-        params = []
-        for name, value in values.items():
-            pv = ParameterValue()
-            if isinstance(value, bool):
-                pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
-            elif isinstance(value, (list, tuple)):
-                pv.type, pv.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, [float(x) for x in value]
-            else:
-                pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
-            params.append(Parameter(name=name, value=pv))
+        params = [parameter(name, value) for name, value in values.items()]
         return self.call(self.set_params, SetParameters.Request(parameters=params)).results
 
     def reset(self):

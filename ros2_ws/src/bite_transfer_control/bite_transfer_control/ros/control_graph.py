@@ -118,7 +118,8 @@ class ControlGraph:
             return f.read()
 
 
-def _param(name: str, value) -> Parameter:
+def parameter(name: str, value) -> Parameter:
+    """An rcl_interfaces Parameter of a bool, a float or a float array."""
     pv = ParameterValue()
     if isinstance(value, bool):
         pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
@@ -249,7 +250,7 @@ class GraphClient:
         """Set fake_hardware parameters; the monotonic time the answer came (the fault is in effect)."""
         if not self.hw_params.wait_for_service(timeout_sec=5.0):
             raise TimeoutError("/fake_hardware/set_parameters not available")
-        req = SetParameters.Request(parameters=[_param(k, v) for k, v in values.items()])
+        req = SetParameters.Request(parameters=[parameter(k, v) for k, v in values.items()])
         res = self.wait(self.hw_params.call_async(req), 5.0)
         if not all(r.successful for r in res.results):
             raise RuntimeError(f"fake_hardware refused {values}: {[r.reason for r in res.results]}")
