@@ -15,6 +15,7 @@ import math
 import os
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -199,21 +200,29 @@ def food_of(msg: FoodGeometry):
     return food, pose_matrix(msg.pose_on_fork) @ food.T_source_food
 
 
-@pytest.fixture(scope="module")
-def sim():
-    with process(fake_hardware_argv()) as proc:
+@contextmanager
+def running(argv: list[str], make_probe, first_topic: str, also: str):
+    """fake_hardware started with ``argv``, rclpy up and a probe (``make_probe()``) once
+    ``first_topic`` flows and ``also`` has a message; everything shut down afterwards."""
+    with process(argv) as proc:
         rclpy.init()
-        probe = Probe()
+        probe = make_probe()
         try:
             deadline = time.monotonic() + 60.0
-            while not probe.logs["/camera/depth/image_raw"] and time.monotonic() < deadline:
+            while not probe.logs[first_topic] and time.monotonic() < deadline:
                 assert proc.poll() is None, f"fake_hardware exited:\n{proc.stdout.read()}"
                 time.sleep(0.1)
-            probe.latest("/camera/depth/image_raw", timeout=1.0)
+            probe.latest(also, timeout=1.0)
             yield probe
         finally:
             probe.close()
             rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with running(fake_hardware_argv(), Probe, "/camera/depth/image_raw", "/camera/depth/image_raw") as probe:
+        yield probe
 
 
 # ----------------------------------------------------------------------------- arm

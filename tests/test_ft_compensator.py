@@ -15,7 +15,6 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
-import rclpy
 from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import rotation_angle
 from bite_transfer_msgs.action import CalibrateFT
@@ -38,6 +37,7 @@ from test_fake_hardware import (
     fake_hardware_argv,
     food_of,
     pose_matrix,
+    running,
 )
 
 STATUS = "/ft_compensator/status"
@@ -93,19 +93,8 @@ def forces(msgs) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def sim():
-    with process(fake_hardware_argv("-p", "camera_rate:=0.0")) as proc:
-        rclpy.init()
-        probe = CompensatorProbe()
-        try:
-            deadline = time.monotonic() + 60.0
-            while not probe.logs["/ft_sensor/raw"] and time.monotonic() < deadline:
-                assert proc.poll() is None, f"fake_hardware exited:\n{proc.stdout.read()}"
-                time.sleep(0.1)
-            probe.latest("/ee_pose", timeout=1.0)
-            yield probe
-        finally:
-            probe.close()
-            rclpy.try_shutdown()
+    with running(fake_hardware_argv("-p", "camera_rate:=0.0"), CompensatorProbe, "/ft_sensor/raw", "/ee_pose") as probe:
+        yield probe
 
 
 @contextmanager
