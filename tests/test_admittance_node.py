@@ -21,6 +21,7 @@ import psutil
 import pytest
 import rclpy
 from bite_transfer_control.admittance import AdmittanceFilter, AdmittanceParams
+from bite_transfer_core.ros.qos import best_effort
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rcl_interfaces.srv import SetParameters
@@ -120,7 +121,7 @@ class Graph:
         self.node = rclpy.create_node("admittance_probe")
         self.lock = threading.Lock()
         self.out: list = []  # (arrival wall time, twist (6,), stamp [s], frame)
-        self.node.create_subscription(TwistStamped, "/cmd_twist", self._record, QoSProfile(depth=100))
+        self.node.create_subscription(TwistStamped, "/cmd_twist", self._record, best_effort(100))
         self.params = self.node.create_client(SetParameters, "/admittance_controller/set_parameters")
         self.feed = Feeder(self.node)
         self.executor = SingleThreadedExecutor()
@@ -397,9 +398,9 @@ def test_a_dead_compensator_gives_zero_twists_from_the_nominals(g):
     time.sleep(0.3)
     stamp, _ = first_zero_after(g, last)
     out = g.stamped(stamp, time.time() - 0.01)
-    assert len(out) > 100 and all(is_zero(tw) for _, tw, _, _ in out)  # one per nominal
+    assert len(out) > 20 and all(is_zero(tw) for _, tw, _, _ in out)  # from the 100 Hz supervision tick
     FIGURES["compensator dead -> first zero twist"] = f"{1e3 * (stamp - last):.1f} ms after its last sample"
-    assert 0.015 < stamp - last < 0.03  # force_timeout 20 ms
+    assert 0.015 < stamp - last < 0.045  # force_timeout 20 ms, then the next 10 ms supervision tick
     g.feed.on["force"] = True
     assert g.moving_again()
 

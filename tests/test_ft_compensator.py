@@ -15,6 +15,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
+from bite_transfer_core.ros.qos import best_effort
 from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import rotation_angle
 from bite_transfer_msgs.action import CalibrateFT
@@ -23,7 +24,7 @@ from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rosproc import process
 from test_fake_hardware import (
     CLI,
@@ -56,7 +57,7 @@ class CompensatorProbe(Probe):
         super().__init__("ft_compensator_probe")
         for topic, typ, qos in ((COMPENSATED, WrenchStamped, qos_profile_sensor_data),
                                 (STATUS, DiagnosticArray, LATCHED),
-                                ("/cmd_twist", TwistStamped, QoSProfile(depth=50))):
+                                ("/cmd_twist", TwistStamped, best_effort(50))):
             self.logs[topic] = []
             self.node.create_subscription(typ, topic, self._recorder(topic), qos)
         self.action = ActionClient(self.node, CalibrateFT, "/calibrate_ft")

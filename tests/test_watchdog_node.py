@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from bite_transfer_core.ros.qos import best_effort
 from bite_transfer_core.ros.time import to_seconds
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
@@ -49,7 +50,7 @@ class WatchdogProbe(Probe):
         n = self.node
         self.logs["/watchdog/status"] = []
         n.create_subscription(DiagnosticArray, "/watchdog/status", self._recorder("/watchdog/status"),
-                              QoSProfile(depth=50))
+                              best_effort(50))
         self.estop_client = n.create_client(Trigger, "/watchdog/estop")
         self.wd_reset_client = n.create_client(Trigger, "/watchdog/reset")
         self.wd_params = n.create_client(SetParameters, "/watchdog/set_parameters")

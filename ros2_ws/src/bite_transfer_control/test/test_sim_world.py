@@ -118,6 +118,7 @@ class Recorder:
 
     def __init__(self):
         self.ft_msgs, self.states, self.bites, self.foods, self.clocks, self.frames = [], [], [], [], [], []
+        self.stops = []
 
     def ft(self, stamp, force, torque):
         self.ft_msgs.append((stamp, np.array(force), time.monotonic()))
@@ -143,6 +144,9 @@ class Recorder:
     def diagnostics(self, stamp, counters):
         pass
 
+    def stopped(self, stamp, reason):
+        self.stops.append((stamp, reason))
+
 
 def make_loop(rates=None):
     food, t = vertical_carrot()
@@ -167,6 +171,29 @@ def test_the_loop_obeys_fresh_commands_only_and_stops_without_them():
         moved = sink.states[-1][1][0, 3] - sink.states[0][1][0, 3]
         assert moved == pytest.approx(0.02 * 0.1, rel=0.1)  # one command: 0.1 s of motion, then still
         assert len(sink.ft_msgs) == pytest.approx(500 * 0.7, rel=0.1)
+        # the one motion ended by the command timeout (0.1 s after it came): one stop event
+        assert [r for _, r in sink.stops] == ["command timeout"]
+    finally:
+        loop.stop()
+
+
+def test_the_loop_reports_when_the_arm_is_told_to_stop_and_each_command_s_age():
+    loop, sink = make_loop(Rates())
+    loop.start()
+    try:
+        time.sleep(0.2)
+        for _ in range(20):  # 40 ms of motion, then a zero twist
+            assert loop.command([0.02, 0, 0, 0, 0, 0], time.time() - 0.003, "base") is None
+            time.sleep(0.002)
+        t_zero = time.time()
+        loop.command([0.0] * 6, time.time(), "base")
+        loop.command([0.0] * 6, time.time(), "base")  # still stopped: no second event
+        time.sleep(0.05)
+        assert len(sink.stops) == 1 and sink.stops[0][1] == "zero command"
+        assert abs(sink.stops[0][0] - t_zero) < 0.01  # the wall time it arrived
+        figures = loop.diagnostics()
+        assert 2.5 <= figures["cmd_twist age median [ms]"] < 10.0  # stamped 3 ms before it was offered
+        assert figures["cmd_twist rate median [Hz]"] > 100
     finally:
         loop.stop()
 

@@ -8,9 +8,10 @@ item 2), a thin shell over bite_transfer_control/admittance.py's AdmittanceFilte
 In: /ft_sensor/compensated (WrenchStamped in base: the external force at the fork tips; best
 effort, a 50 ms deadline requested, the compensator offers 10 ms), /cmd_twist_nominal
 (TwistStamped in base, the follower's fork_tip twist; best effort), /watchdog/status
-(DiagnosticArray, the status named "watchdog"; best effort).  Out: /cmd_twist (TwistStamped in
-base, reliable depth 10 like the fake hardware's subscription, stamped with the F/T sample it
-answers, or the node's clock for a stop).
+(DiagnosticArray, the status named "watchdog"; best effort); the last two are taken from the
+reader's history at each tick (core ros/polling.py), not one executor callback per message.
+Out: /cmd_twist (TwistStamped in base, best effort, stamped with the F/T sample it answers, or the
+node's clock for a stop).
 
 One /cmd_twist per compensated sample, so the loop runs at the F/T rate (500 Hz), and only while
 the latest nominal is fresh (younger than ``nominal_timeout``); with no fresh nominal nothing is
@@ -24,9 +25,11 @@ published (the calibration action drives /cmd_twist itself then).  With a fresh 
   force command outside it.  dt is the difference of the samples' stamps (the sensor's clock);
   a gap longer than ``max_dt`` or a stamp going back restarts the filter with a 2 ms step.
 
-The compensator dead (no compensated sample for ``force_timeout`` while nominals come): each
-nominal is answered with a zero twist, so that the arm never moves on stale forces.
-Freshness is judged on arrival times on a monotonic clock.  Parameters:
+The compensator dead (no compensated sample for ``force_timeout`` while nominals come): a
+supervision tick (100 Hz, when the force stream is silent) answers with zero twists, so that the
+arm never moves on stale forces.  The nominal's and the watchdog's freshness is the age of their
+stamps on the node's clock (all nodes on one time base: the same ``use_sim_time``); the force's is
+its arrival time on a monotonic clock.  Parameters:
 admittance_params.SCHEMA; a change restarts the filter with the new gains.
 """
 
@@ -37,16 +40,20 @@ import time
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAME
 from bite_transfer_core.ros import parameters as ros_params
-from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.ros.main import events_executor, run_node
+from bite_transfer_core.ros.messages import diagnostics_msg
+from bite_transfer_core.ros.polling import PolledSubscription
+from bite_transfer_core.ros.qos import best_effort, command
 from bite_transfer_core.ros.time import to_seconds
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 
 from bite_transfer_control import admittance_params as ap
 from bite_transfer_control.admittance import FORCE, AdmittanceFilter
+from bite_transfer_control.rates import RateMeter
 
 FT_DEADLINE = 0.05  # [s] requested of /ft_sensor/compensated (>= the 10 ms its publisher offers)
 DEFAULT_DT = 0.002  # [s] the F/T period: the step after a restart
@@ -54,13 +61,8 @@ WARN_PERIOD = 2.0  # [s] the same warning at most this often
 WATCHDOG_NAME = "watchdog"
 ZERO = np.zeros(6)
 STOPPED = "STOPPED"  # the nominal stream ended and one zero twist went out
-
-
-def best_effort(depth: int, deadline: float | None = None) -> QoSProfile:
-    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-    if deadline is not None:
-        qos.deadline = Duration(seconds=deadline)
-    return qos
+SUPERVISION_PERIOD = 0.01  # [s] the tick when no compensated sample comes
+POLL_DEPTH = 20  # nominals/statuses kept between two ticks (2 ms apart; room for a 40 ms stall)
 
 
 def _level(status: DiagnosticStatus) -> int:
@@ -79,23 +81,56 @@ class AdmittanceController(Node):
         self.filter = AdmittanceFilter(self.config.filter)
         self.add_on_set_parameters_callback(ros_params.on_set_callback(self, ap.SCHEMA, ap.build))
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._nominal: tuple[np.ndarray, float] | None = None  # (twist (6,), arrival [s, monotonic])
-        self._watchdog: tuple[bool, float] | None = None  # (fault, arrival)
+        self._nominal: tuple[np.ndarray, float] | None = None  # (twist (6,), stamp [s, node clock])
+        self._watchdog: tuple[bool, float] | None = None  # (fault, stamp [s, node clock])
         self._force_arrival: float | None = None
         self._last_stamp: float | None = None  # [s] stamp of the last compensated sample
         self._mode = None
         self._warned: dict[str, float] = {}
-        self._pub = self.create_publisher(TwistStamped, "/cmd_twist", QoSProfile(depth=10))
-        # rclpy takes ready subscriptions in the order they were created: after a stall of this
-        # process the watchdog's status and the nominal are current before a force sample is used
-        self.create_subscription(DiagnosticArray, "/watchdog/status", self._on_watchdog, best_effort(5))
-        self.create_subscription(TwistStamped, "/cmd_twist_nominal", self._on_nominal, best_effort(5))
+        self._pub = self.create_publisher(TwistStamped, "/cmd_twist", command())
+        # the force sample clocks the loop; the status and the nominal are drained just before it is
+        # used, so they are current even after a stall of this process
+        self._statuses = PolledSubscription(self, DiagnosticArray, "/watchdog/status", best_effort(POLL_DEPTH))
+        self._nominals = PolledSubscription(self, TwistStamped, "/cmd_twist_nominal", command(POLL_DEPTH))
         self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, best_effort(10, FT_DEADLINE))
+        self.create_timer(SUPERVISION_PERIOD, self._supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.loop_rate = RateMeter()  # a tick per /cmd_twist answering a force sample
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self.create_timer(1.0, lambda: self._diag_pub.publish(diagnostics_msg(
+            ap.NODE_NAME, self.get_clock().now().to_msg(), {"mode": self._mode, **self.loop_rate.report()})))
         p = self.config.filter
         self.get_logger().info(f"admittance: F_th {p.force_threshold:g} N, kp {p.kp:g}, ki {p.ki:g}, kd {p.kd:g}, "
                                f"max speed {p.max_speed:g} m/s")
 
     # --- in -----------------------------------------------------------------------------
+    def _drain(self) -> float:
+        """Take the statuses and nominals that came; the node clock's now [s]."""
+        for msg in self._statuses.take_all():
+            self._on_watchdog(msg)
+        for msg in self._nominals.take_all():
+            self._on_nominal(msg)
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _nominal_fresh(self, clock_now: float) -> bool:
+        """A fresh nominal; when the stream just ended (the follower died?), one explicit zero."""
+        if self._nominal is not None and clock_now - self._nominal[1] <= self.config.nominal_timeout:
+            return True
+        if self._nominal is not None and self._mode != STOPPED:
+            self._stop()
+            self._mode = STOPPED
+        self.filter.reset()  # then no command: publish nothing (/cmd_twist is free, e.g. for calibration)
+        return False
+
+    def _supervise(self) -> None:
+        """The force stream silent for ``force_timeout`` while nominals come: zero twists."""
+        now = time.monotonic()
+        if self._force_arrival is not None and now - self._force_arrival <= self.config.force_timeout:
+            return  # the force samples clock the loop
+        if self._nominal_fresh(self._drain()):
+            self._warn("no force", f"no /ft_sensor/compensated for {self.config.force_timeout * 1e3:g} ms while "
+                       "/cmd_twist_nominal comes: zero twist")
+            self._stop()
+
     def _on_force(self, msg: WrenchStamped) -> None:
         now = time.monotonic()
         self._force_arrival = now
@@ -103,13 +138,11 @@ class AdmittanceController(Node):
         dt = None if self._last_stamp is None else stamp - self._last_stamp
         self._last_stamp = stamp
         c = self.config
-        if self._nominal is None or now - self._nominal[1] > c.nominal_timeout:
-            if self._nominal is not None and self._mode != STOPPED:
-                self._stop()  # the nominal stream just ended (the follower died?): one explicit zero
-                self._mode = STOPPED
-            self.filter.reset()  # then no command: publish nothing (/cmd_twist is free, e.g. for calibration)
+        clock_now = self._drain()
+        if not self._nominal_fresh(clock_now):
             return
-        if not self._watchdog_ok(now):
+        self.loop_rate.tick("control")  # a /cmd_twist follows (a command or a stop)
+        if not self._watchdog_ok(clock_now):
             self._stop()
             return
         if msg.header.frame_id != BASE_FRAME:
@@ -134,7 +167,6 @@ class AdmittanceController(Node):
         self._publish(twist, msg.header.stamp)
 
     def _on_nominal(self, msg: TwistStamped) -> None:
-        now = time.monotonic()
         if self._mode == STOPPED:
             self._mode = None
         v, w = msg.twist.linear, msg.twist.angular
@@ -143,11 +175,7 @@ class AdmittanceController(Node):
             self._warn("nominal frame", f"/cmd_twist_nominal in frame '{msg.header.frame_id}', not "
                        f"'{BASE_FRAME}': zero twist")
             twist = np.full(6, np.nan)  # the filter refuses it: zero twists while it is the latest
-        self._nominal = (twist, now)
-        if self._force_arrival is None or now - self._force_arrival > self.config.force_timeout:
-            self._warn("no force", f"no /ft_sensor/compensated for {self.config.force_timeout * 1e3:g} ms while "
-                       "/cmd_twist_nominal comes: zero twist")
-            self._stop()
+        self._nominal = (twist, to_seconds(msg.header.stamp))
 
     def _on_watchdog(self, msg: DiagnosticArray) -> None:
         status = next((s for s in msg.status if s.name == WATCHDOG_NAME), None)
@@ -156,7 +184,7 @@ class AdmittanceController(Node):
         fault = _level(status) >= FAULT_LEVEL
         if fault and (self._watchdog is None or not self._watchdog[0]):
             self.get_logger().warning(f"watchdog FAULT: {status.message.replace(chr(10), '; ')}: zero twists")
-        self._watchdog = (fault, time.monotonic())
+        self._watchdog = (fault, to_seconds(msg.header.stamp))
 
     def _watchdog_ok(self, now: float) -> bool:
         if self._watchdog is None or now - self._watchdog[1] > self.config.watchdog_timeout:
@@ -199,7 +227,7 @@ class AdmittanceController(Node):
 
 
 def main(args=None) -> None:
-    run_node(AdmittanceController, ap.NODE_NAME, ap.config_yaml, args)
+    run_node(AdmittanceController, ap.NODE_NAME, ap.config_yaml, args, make_executor=events_executor)
 
 
 if __name__ == "__main__":

@@ -22,13 +22,13 @@ import numpy as np
 from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food
 from bite_transfer_core.parameters import check
 from bite_transfer_core.ros import parameters as ros_params
-from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.ros.main import events_executor, run_node
+from bite_transfer_core.ros.qos import command
 from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import pose_to_matrix
 from bite_transfer_msgs.srv import SetFood, SetPerson
 from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
 from bite_transfer_control import fake_hardware_params as fp
@@ -71,7 +71,7 @@ class FakeHardware(Node):
         self.context.on_shutdown(self._request_stop)
         self.loop.set_faults(cfg.faults)
         self._last_warn = -1e9
-        self.create_subscription(TwistStamped, "/cmd_twist", self._on_twist, QoSProfile(depth=10))
+        self.create_subscription(TwistStamped, "/cmd_twist", self._on_twist, command(10))
         # one executor thread: rclpy's MultiThreadedExecutor holds the GIL so much that the physics
         # thread lagged (4-6 overruns of 50 ms in 3 s, a third of /cmd_twist lost); the services
         # wait at most a step or two for the physics thread
@@ -176,7 +176,7 @@ class FakeHardware(Node):
 
 
 def main(args=None) -> None:
-    run_node(FakeHardware, fp.NODE_NAME, fp.config_yaml, args)
+    run_node(FakeHardware, fp.NODE_NAME, fp.config_yaml, args, make_executor=events_executor)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,8 @@ import math
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAME
 from bite_transfer_core.ros import parameters as ros_params
-from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.ros.main import events_executor, run_node
+from bite_transfer_core.ros.qos import command
 from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import quat_to_matrix
 from bite_transfer_msgs.action import CalibrateFT
@@ -35,7 +36,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3, WrenchStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rclpy.task import Future
 
 from bite_transfer_control import calibration_store as store
@@ -96,7 +96,7 @@ class FTCompensator(Node):
         self.comp_pub = self.create_publisher(WrenchStamped, "/ft_sensor/compensated",
                                               sensor_qos(10, COMPENSATED_DEADLINE))
         self.status_pub = self.create_publisher(DiagnosticArray, "/ft_compensator/status", LATCHED)
-        self.twist_pub = self.create_publisher(TwistStamped, "/cmd_twist", QoSProfile(depth=10))
+        self.twist_pub = self.create_publisher(TwistStamped, "/cmd_twist", command())
         self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, sensor_qos(10))
         self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, sensor_qos(10))
         self.action = ActionServer(self, CalibrateFT, "/calibrate_ft", execute_callback=self._execute,
@@ -293,7 +293,7 @@ class FTCompensator(Node):
 
 
 def main(args=None) -> None:
-    run_node(FTCompensator, fp.NODE_NAME, fp.config_yaml, args)
+    run_node(FTCompensator, fp.NODE_NAME, fp.config_yaml, args, make_executor=events_executor)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,10 @@ watchdog FAULT or silence, a lost mouth, or a force over the hard limit.
     bite-transfer run bite_transfer_control trajectory_follower [--ros-args --params-file F.yaml]
     python -m bite_transfer_control.nodes.trajectory_follower --print-config
 
-In: /ee_pose, /mouth_state, /watchdog/status, /ft_sensor/compensated.  Out: /cmd_twist_nominal
+In: /ft_sensor/compensated (each sample clocks the loop), and /ee_pose, /mouth_state,
+/watchdog/status, taken from the readers' histories at each tick (core ros/polling.py; the pose's
+and the mouth's freshness by their arrival, the watchdog's by its stamp on this node's clock).
+Out: /cmd_twist_nominal
 (TwistStamped, fork_tip twist in base, one per compensated F/T sample (500 Hz; at most ``rate``)
 while a bite runs, and at 100 Hz from a timer when that stream is silent; the admittance controller
 turns it into /cmd_twist), /transfer_active (std_msgs/Bool, latched: the watchdog then watches
@@ -22,15 +25,19 @@ import time
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAMES
 from bite_transfer_core.ros import parameters as ros_params
-from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.ros.main import events_executor, run_node
+from bite_transfer_core.ros.messages import diagnostics_msg
+from bite_transfer_core.ros.polling import PolledSubscription
+from bite_transfer_core.ros.qos import LATCHED, best_effort, command
+from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import pose_to_matrix
 from bite_transfer_msgs.action import ExecuteBite
 from bite_transfer_msgs.msg import MouthState
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.task import Future
 from std_msgs.msg import Bool
 
@@ -39,7 +46,7 @@ from bite_transfer_control.bite_execution import BiteExecution, Outcome, check_p
 from bite_transfer_control.rates import RateMeter
 
 SUPERVISION_PERIOD = 0.01  # [s] tick at least this often while a bite runs (the F/T stream silent)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+POLL_DEPTH = 20  # messages of a polled stream kept between two ticks
 
 
 def pose_matrices(poses) -> np.ndarray:
@@ -71,13 +78,13 @@ class TrajectoryFollowerNode(Node):
         self._active = None  # (goal_handle, BiteExecution, Future)
         self._last_tick = None
         self._last_feedback = 0.0
+        self._max_watchdog_age = 0.0  # [s] the oldest watchdog status a tick saw since the last diagnostics
         self.loop_rate = RateMeter()
-        sensor = qos_profile_sensor_data
-        self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, sensor)
-        self.create_subscription(MouthState, "/mouth_state", self._on_mouth, sensor)
-        self.create_subscription(DiagnosticArray, "/watchdog/status", self._on_watchdog, sensor)
-        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, sensor)
-        self.nominal_pub = self.create_publisher(TwistStamped, "/cmd_twist_nominal", QoSProfile(depth=10))
+        self._poses = PolledSubscription(self, PoseStamped, "/ee_pose", best_effort(POLL_DEPTH))
+        self._mouths = PolledSubscription(self, MouthState, "/mouth_state", best_effort(POLL_DEPTH))
+        self._statuses = PolledSubscription(self, DiagnosticArray, "/watchdog/status", best_effort(POLL_DEPTH))
+        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, qos_profile_sensor_data)
+        self.nominal_pub = self.create_publisher(TwistStamped, "/cmd_twist_nominal", command())
         self.active_pub = self.create_publisher(Bool, "/transfer_active", LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self.active_pub.publish(Bool(data=False))
@@ -92,24 +99,37 @@ class TrajectoryFollowerNode(Node):
         self.params, self.limits = tp.build(ros_params.current_values(self, tp.SCHEMA))
 
     # --- inputs -------------------------------------------------------------------------
-    def _on_pose(self, msg: PoseStamped) -> None:
-        if msg.header.frame_id in BASE_FRAMES:
-            self._fork = (pose_matrices([msg.pose])[0], time.monotonic())
+    def _drain(self) -> None:
+        """Take the poses, mouths and watchdog statuses that came since the last tick."""
+        poses = self._poses.take_timed()
+        if poses:
+            self._on_pose(*poses[-1])
+        for msg, arrival in self._mouths.take_timed():
+            self._on_mouth(msg, arrival)
+        statuses = self._statuses.take_all()
+        if statuses:
+            self._on_watchdog(statuses[-1])
 
-    def _on_mouth(self, msg: MouthState) -> None:
+    def _on_pose(self, msg: PoseStamped, arrival: float) -> None:
+        if msg.header.frame_id in BASE_FRAMES:
+            self._fork = (pose_matrices([msg.pose])[0], arrival)
+
+    def _on_mouth(self, msg: MouthState, arrival: float) -> None:
         t = pose_matrices([msg.pose])[0]
         if not msg.detected:
             self._mouth_hidden = True
         elif msg.header.frame_id in BASE_FRAMES and np.all(np.isfinite(t)):
-            now = time.monotonic()
+            now = arrival
             if self._mouth is not None:
                 self._mouth_jump = max(self._mouth_jump, float(np.linalg.norm(t[:3, 3] - self._mouth[0][:3, 3])))
             self._mouth, self._mouth_seen, self._mouth_hidden = (t, now), now, False
 
     def _on_watchdog(self, msg: DiagnosticArray) -> None:
+        """The latest status; its time is its stamp moved to the monotonic clock (age on this node's clock)."""
+        age = self.get_clock().now().nanoseconds * 1e-9 - to_seconds(msg.header.stamp)
         for st in msg.status:
             if st.name == "watchdog":
-                self._watchdog = (st.level == DiagnosticStatus.ERROR, time.monotonic())
+                self._watchdog = (st.level == DiagnosticStatus.ERROR, time.monotonic() - age)
 
     def _on_force(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
@@ -143,6 +163,7 @@ class TrajectoryFollowerNode(Node):
 
     def _prepare(self, goal) -> BiteExecution:
         """The execution of a goal; ValueError with the reason to refuse it."""
+        self._drain()
         now = time.monotonic()
         if self._fork is None or now - self._fork[1] > tp_value(self, "pose_timeout"):
             raise ValueError("no fresh /ee_pose: the fork's pose is unknown")
@@ -202,6 +223,7 @@ class TrajectoryFollowerNode(Node):
         if self._active is None:
             return
         goal_handle, execution, done = self._active
+        self._drain()
         now = time.monotonic()
         if self._stale(now):
             return
@@ -216,6 +238,7 @@ class TrajectoryFollowerNode(Node):
         else:
             lost_for = math.inf if self._mouth_hidden else now - self._mouth_seen
             jump, self._mouth_jump = self._mouth_jump, 0.0
+            self._max_watchdog_age = max(self._max_watchdog_age, now - self._watchdog[1])
             tick = execution.tick(fork, mouth, dt, mouth_lost_for=lost_for, mouth_jump=jump,
                                   watchdog_fault=self._watchdog[0], watchdog_age=now - self._watchdog[1],
                                   force=self._force[0], force_age=now - self._force[1],
@@ -241,12 +264,10 @@ class TrajectoryFollowerNode(Node):
         self.nominal_pub.publish(msg)
 
     def _diagnostics(self) -> None:
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        values = {"active": str(self._active is not None), **self.loop_rate.report()}
-        msg.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name=tp.NODE_NAME, message="",
-                                       values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
-        self.diag_pub.publish(msg)
+        age, self._max_watchdog_age = self._max_watchdog_age, 0.0
+        values = {"active": self._active is not None, **self.loop_rate.report(),
+                  "largest watchdog status age [ms]": round(age * 1e3, 1)}
+        self.diag_pub.publish(diagnostics_msg(tp.NODE_NAME, self.get_clock().now().to_msg(), values))
 
 
 def tp_value(node: Node, name: str):
@@ -254,7 +275,7 @@ def tp_value(node: Node, name: str):
 
 
 def main(args=None) -> None:
-    run_node(TrajectoryFollowerNode, tp.NODE_NAME, tp.config_yaml, args)
+    run_node(TrajectoryFollowerNode, tp.NODE_NAME, tp.config_yaml, args, make_executor=events_executor)
 
 
 if __name__ == "__main__":

@@ -28,15 +28,14 @@ from __future__ import annotations
 import time
 
 from bite_transfer_core.ros import parameters as ros_params
-from bite_transfer_core.ros.main import run_node
+from bite_transfer_core.ros.main import events_executor, run_node
 from bite_transfer_core.ros.polling import PolledSubscription
+from bite_transfer_core.ros.qos import LATCHED, best_effort
 from bite_transfer_msgs.msg import MouthState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
@@ -47,14 +46,6 @@ FT_DEADLINE = 0.05  # [s] requested of the F/T streams (>= the 10 ms their publi
 STALL_PERIODS = 2.5  # a tick later than this many periods after the previous one: this process stalled
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, FAULT: DiagnosticStatus.ERROR}
 POLL_DEPTH = 50  # messages kept between two ticks (500 Hz x 5 ms = 2.5; room for a stall of 100 ms)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def best_effort(depth: int, deadline: float | None = None) -> QoSProfile:
-    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-    if deadline is not None:
-        qos.deadline = Duration(seconds=deadline)
-    return qos
 
 
 def wrench_values(msg: WrenchStamped) -> list[float]:
@@ -93,7 +84,7 @@ class WatchdogNode(Node):
         self._period = 1.0 / values["rate"]
         self._last_tick, self._deferred = time.monotonic(), False
         self._pub = self.create_publisher(DiagnosticArray, "/watchdog/status",
-                                          QoSProfile(depth=10, deadline=Duration(seconds=2.0 / values["rate"])))
+                                          best_effort(10, 2.0 / values["rate"]))
         # the three 500 Hz streams are drained at every tick (core ros/polling.py) rather than one
         # executor callback per message: a fifth of a core less, and a punctual heartbeat
         self._raw = PolledSubscription(self, WrenchStamped, "/ft_sensor/raw", best_effort(POLL_DEPTH, FT_DEADLINE))
@@ -112,12 +103,12 @@ class WatchdogNode(Node):
     # --- in -----------------------------------------------------------------------------
     def _drain(self, now: float) -> None:
         """Feed the watchdog every F/T sample and command that came since the last tick."""
-        for msg in self._raw.take_all():
-            self.watchdog.on_ft(wrench_values(msg), now)
-        for msg in self._compensated.take_all():
-            self.watchdog.on_ft_compensated(wrench_values(msg), now)
-        for msg in self._cmds.take_all():
-            self.watchdog.on_cmd(twist_values(msg), now)
+        for msg, arrival in self._raw.take_timed():
+            self.watchdog.on_ft(wrench_values(msg), min(arrival, now))
+        for msg, arrival in self._compensated.take_timed():
+            self.watchdog.on_ft_compensated(wrench_values(msg), min(arrival, now))
+        for msg, arrival in self._cmds.take_timed():
+            self.watchdog.on_cmd(twist_values(msg), min(arrival, now))
 
     def _on_mouth(self, msg: MouthState) -> None:
         self.watchdog.on_mouth(msg.detected, time.monotonic())
@@ -180,7 +171,7 @@ class WatchdogNode(Node):
 
 
 def main(args=None) -> None:
-    run_node(WatchdogNode, wp.NODE_NAME, wp.config_yaml, args)
+    run_node(WatchdogNode, wp.NODE_NAME, wp.config_yaml, args, make_executor=events_executor)
 
 
 if __name__ == "__main__":

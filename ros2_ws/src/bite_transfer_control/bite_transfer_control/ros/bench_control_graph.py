@@ -1,20 +1,23 @@
 """Benchmark: the control loops with the whole graph running (issue #11).
 
-    python -m bite_transfer_control.ros.bench_control_graph [--seconds 10] [--camera]
+    python -m bite_transfer_control.ros.bench_control_graph [--seconds 10] [--camera] [--normal-priority]
 
 Starts the control graph (ros/control_graph.py: fake_hardware, ft_compensator,
-admittance_controller, watchdog, trajectory_follower; the camera off unless ``--camera``),
-calibrates, then keeps bites running (a straight 8 cm path toward the mouth and back out)
-for ``--seconds`` and prints
+admittance_controller, watchdog, trajectory_follower, each under SCHED_FIFO where permitted; the
+camera off unless ``--camera``), calibrates, then keeps bites running (a straight 8 cm path
+toward the mouth and back out) for ``--seconds`` and prints, from the nodes' own /diagnostics
+(1 s windows while bites run; a loop measured inside its process, so this client's own CPU and
+scheduling do not enter the figures):
 
-* the loop rates (median and 1st percentile of the per-interval rates) of the follower
-  (/cmd_twist_nominal) and the admittance controller (/cmd_twist), as received here, while a
-  bite runs;
-* the latency from a raw wrench sample to the /cmd_twist it causes (median, p99): the
-  admittance stamps each /cmd_twist with the stamp of the F/T sample it answers (the
-  compensator keeps the raw stamp), so the latency is its arrival here minus that stamp
-  (one wall clock on one machine);
-* each node's CPU share [% of one core] and resident memory over the window.
+* the loop rates of the follower and the admittance controller: the median over the windows of
+  each window's median and 1st percentile of the per-interval rates, and the worst window's
+  1st percentile; and the rate of /cmd_twist as the fake hardware receives it;
+* the latency from a raw wrench sample to the /cmd_twist it causes, as the fake hardware sees it:
+  the admittance stamps each /cmd_twist with the stamp of the F/T sample it answers (the
+  compensator keeps the raw stamp), so its age at arrival is that latency (median of the window
+  medians, largest window p99);
+* the oldest watchdog status the follower saw at a tick (its timeout is 80 ms);
+* each node's CPU share [% of one core] and resident memory over the window, and this client's.
 
 Figures only; exit status 0 unless the graph fails.  The machine is shared: compare within a run.
 """
@@ -23,51 +26,60 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import tempfile
-import threading
 import time
 
-import numpy as np
+
+def _figures(reports: list[dict], key: str) -> list[float]:
+    return [float(r[key]) for r in reports if key in r]
 
 
-def _rates(times) -> tuple[float, float]:
-    d = np.diff(np.asarray(times))
-    d = d[d > 0]
-    if len(d) == 0:
-        return float("nan"), float("nan")
-    r = 1.0 / d
-    return float(np.median(r)), float(np.percentile(r, 1))
+def _windows(diagnostics, t0: float, windows) -> dict[str, list[dict]]:
+    """Each node's /diagnostics values (a dict per 1 s report) published while a bite ran."""
+    from bite_transfer_core.ros.time import to_seconds
+
+    offset = time.monotonic() - time.time()
+    out: dict[str, list[dict]] = {}
+    for _, msg in diagnostics:
+        t = to_seconds(msg.header.stamp) + offset  # published at (the report covers the second before)
+        if t < t0 or not any(a + 1.0 <= t <= b for a, b in windows):
+            continue
+        for st in msg.status:
+            out.setdefault(st.name, []).append({kv.key: kv.value for kv in st.values})
+    return out
+
+
+def _line(label: str, reports: list[dict], prefix: str) -> str:
+    med = _figures(reports, f"{prefix} rate median [Hz]")
+    p1 = _figures(reports, f"{prefix} rate p1 [Hz]")
+    if not med:
+        return f"  {label}: no report"
+    return (f"  {label}: median {statistics.median(med):.0f} Hz, 1st percentile {statistics.median(p1):.0f} Hz "
+            f"(worst window {min(p1):.0f} Hz; {len(med)} windows of 1 s)")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--camera", action="store_true", help="render the camera too (10 Hz, 640x480)")
+    ap.add_argument("--normal-priority", action="store_true",
+                    help="run the nodes under the normal policy (the comparison for SCHED_FIFO)")
     args = ap.parse_args(argv)
     import psutil
     import rclpy
-    from bite_transfer_core.ros.time import to_seconds
-    from geometry_msgs.msg import TwistStamped
-    from rclpy.qos import QoSProfile
 
     from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     log_dir = tempfile.mkdtemp(prefix="bench_control_graph_")
-    graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=args.camera)
+    graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=args.camera,
+                         realtime=not args.normal_priority)
     rclpy.init()
     client = GraphClient(rclpy, "bench_control_graph")
-    nominal: list[float] = []
-    lock = threading.Lock()
-    active = threading.Event()
-
-    def on_nominal(_msg):
-        if active.is_set():
-            with lock:
-                nominal.append(time.monotonic())
-    client.node.create_subscription(TwistStamped, "/cmd_twist_nominal", on_nominal, QoSProfile(depth=50))
+    client.unwatch("/cmd_twist")  # the figures come from the nodes
     try:
         print(f"bench_control_graph: starting the graph (logs in {log_dir}) ...", flush=True)
         graph.start()
@@ -79,8 +91,10 @@ def main(argv: list[str] | None = None) -> int:
         procs = {n: psutil.Process(p.pid) for n, p in graph.procs.items()}
         for p in procs.values():
             p.cpu_percent(None)
+        client.watch("/diagnostics")
+        me = psutil.Process()
+        me.cpu_percent(None)
         t0 = time.monotonic()
-        active.set()
         windows = []
         outcomes: dict[int, int] = {}
         while time.monotonic() - t0 < args.seconds:
@@ -95,34 +109,37 @@ def main(argv: list[str] | None = None) -> int:
             windows.append((start, time.monotonic()))
             outcomes[res.status] = outcomes.get(res.status, 0) + 1
             print(f"bench_control_graph: bite {len(windows)}: status {res.status} ({res.message})", flush=True)
-        active.clear()
         wall = time.monotonic() - t0
         cpu = {n: p.cpu_percent(None) for n, p in procs.items()}
+        client_cpu = me.cpu_percent(None)
         rss = {n: p.memory_info().rss / 1e6 for n, p in procs.items()}
-        cmd = [(t, m) for t, m in client.since("/cmd_twist", t0) if any(a <= t <= b for a, b in windows)]
-        latency = np.array([t_arr - (to_seconds(m.header.stamp) - time.time() + time.monotonic())
-                            for t_arr, m in cmd])
-        # arrival (monotonic) minus the stamp moved to the monotonic clock (wall and monotonic both tick
-        # at one rate; the offset is taken now, so a latency is stamp-to-arrival on one clock)
-        with lock:
-            nominal_times = list(nominal)
+        time.sleep(1.2)  # the reports of the last second
+        reports = _windows(client.since("/diagnostics", t0), t0, windows)
+        policies = {n: graph.policy(n) for n in procs}
     finally:
         client.close()
         graph.stop()
         rclpy.try_shutdown()
-    f_med, f_p1 = _rates(nominal_times)
-    a_med, a_p1 = _rates([t for t, _ in cmd])
+    hw = reports.get("fake_hardware", [])
     print(f"\ncontrol graph, {os.cpu_count()} cores, camera {'on' if args.camera else 'off'}, {wall:.1f} s of bites")
+    print(f"  scheduling: {', '.join(f'{n} {p}' for n, p in policies.items())}")
     print(f"  bites by ExecuteBite status (0 SUCCEEDED, 2 ABORTED_WATCHDOG, ...): {dict(sorted(outcomes.items()))}")
-    print(f"  follower loop (/cmd_twist_nominal): median {f_med:.0f} Hz, 1st percentile {f_p1:.0f} Hz")
-    print(f"  admittance loop (/cmd_twist):       median {a_med:.0f} Hz, 1st percentile {a_p1:.0f} Hz")
-    if len(latency):
-        print(f"  raw F/T sample -> /cmd_twist: median {np.median(latency) * 1e3:.1f} ms, "
-              f"p99 {np.percentile(latency, 99) * 1e3:.1f} ms ({len(latency)} commands)")
+    print(_line("follower loop        ", reports.get("trajectory_follower", []), "control"))
+    print(_line("admittance loop      ", reports.get("admittance_controller", []), "control"))
+    print(_line("/cmd_twist at the arm", hw, "cmd_twist"))
+    age_med, age_p99 = _figures(hw, "cmd_twist age median [ms]"), _figures(hw, "cmd_twist age p99 [ms]")
+    if age_med:
+        print(f"  raw F/T sample -> /cmd_twist at the arm: median {statistics.median(age_med):.1f} ms, "
+              f"p99 {max(age_p99):.1f} ms (largest window)")
+    wd = _figures(reports.get("trajectory_follower", []), "largest watchdog status age [ms]")
+    if wd:
+        print(f"  oldest watchdog status at a follower tick: {max(wd):.0f} ms "
+              f"(median window {statistics.median(wd):.0f} ms)")
     print("  CPU [% of one core] and RSS [MB] per node:")
     for n in cpu:
         print(f"    {n:<22}{cpu[n]:>6.0f} %{rss[n]:>8.0f} MB")
     print(f"    {'total':<22}{sum(cpu.values()):>6.0f} %")
+    print(f"    {'(this client)':<22}{client_cpu:>6.0f} %")
     return 0
 
 

@@ -54,6 +54,9 @@ def camera_info_msg(camera, stamp):
 def camera_main(conn, camera) -> None:
     """The child: a node that renders every snapshot it is sent and publishes the images."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; the pipe's end ends us
+    from bite_transfer_core.realtime import set_normal
+
+    set_normal()  # a 25 ms render must not preempt the physics or a real-time control loop
     import rclpy
     from bite_transfer_core.ros.time import split_seconds
     from builtin_interfaces.msg import Time

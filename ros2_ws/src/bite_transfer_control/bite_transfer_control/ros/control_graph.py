@@ -22,6 +22,9 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from bite_transfer_core.realtime import set_fifo
+from bite_transfer_core.ros.polling import PolledSubscription
+from bite_transfer_core.ros.qos import best_effort
 from bite_transfer_core.transforms import matrix_to_quat, pose_to_matrix
 from bite_transfer_msgs.action import CalibrateFT, ExecuteBite
 from bite_transfer_msgs.msg import BitePlan, MouthState
@@ -31,29 +34,35 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 TOPICS = {  # topic: (type, reliable)
-    "/cmd_twist": (TwistStamped, True), "/joint_states": (JointState, False), "/ee_pose": (PoseStamped, False),
+    "/cmd_twist": (TwistStamped, False), "/joint_states": (JointState, False), "/ee_pose": (PoseStamped, False),
     "/watchdog/status": (DiagnosticArray, False), "/sim/mouth_state": (MouthState, False),
-    "/ft_sensor/compensated": (WrenchStamped, False),
+    "/ft_sensor/compensated": (WrenchStamped, False), "/cmd_twist_nominal": (TwistStamped, False),
+    "/diagnostics": (DiagnosticArray, True), "/sim/arm_stopped": (Header, True),
 }
 NODES = ("fake_hardware", "ft_compensator", "admittance_controller", "watchdog", "trajectory_follower")
 MOUTH_REMAP = ["-r", "/mouth_state:=/sim/mouth_state"]
-CONTROL_NODES = ("ft_compensator", "admittance_controller", "watchdog", "trajectory_follower")
-CONTROL_NICE = -5  # the control nodes ahead of the simulated robot and the test client, where allowed
+
+DRAIN_PERIOD = 0.01  # [s] the client moves what its readers hold into its logs this often
+POLL_DEPTH = 500  # messages a watched reader holds (a 500 Hz stream for a second)
+# SCHED_FIFO priorities (core realtime.py), as on a robot: the simulated hardware highest (a real
+# F/T sensor and arm controller keep their clock whatever the computer does), then the watchdog,
+# the 500 Hz loops, the follower; the test client and pytest under the normal policy.  Without the
+# permission the nodes fall back to nice -5 (then the graph is not punctual on two cores).
+PRIORITY = {"fake_hardware": 45, "watchdog": 40, "admittance_controller": 35, "ft_compensator": 35,
+            "trajectory_follower": 30}
 
 
-def _boost() -> None:
-    """In the child before exec: on a robot the controllers have their own cores; here the control
-    nodes share two cores with the simulated hardware and the test client, so they get priority
-    (needs CAP_SYS_NICE, e.g. root; without it they run at the normal priority)."""
-    try:
-        os.nice(CONTROL_NICE)
-    except OSError:
-        pass
+def _realtime(name: str):
+    def preexec() -> None:
+        """In the child before exec."""
+        set_fifo(PRIORITY[name])
+    return preexec
 
 
 def node_argv(name: str, *ros_args: str) -> list[str]:
@@ -64,7 +73,8 @@ def node_argv(name: str, *ros_args: str) -> list[str]:
 class ControlGraph:
     """The five processes; ``start()``, ``kill(name)``, ``restart(name)``, ``stop()``."""
 
-    def __init__(self, calibration_file: str, log_dir: str, camera: bool = False, extra: dict | None = None):
+    def __init__(self, calibration_file: str, log_dir: str, camera: bool = False, extra: dict | None = None,
+                 realtime: bool = True):
         self.args = {
             "fake_hardware": [] if camera else ["-p", "camera_rate:=0.0"],
             "ft_compensator": ["-p", f"calibration_file:={calibration_file}"],
@@ -75,16 +85,24 @@ class ControlGraph:
         for name, more in (extra or {}).items():
             self.args[name] = self.args[name] + list(more)
         self.log_dir = log_dir
+        self.realtime = realtime
         self.procs: dict[str, subprocess.Popen] = {}
 
     def start(self, names: Sequence[str] = NODES) -> None:
         os.makedirs(self.log_dir, exist_ok=True)
         for name in names:
             log = open(os.path.join(self.log_dir, f"{name}.log"), "a")
-            boost = _boost if name in CONTROL_NODES else None
+            boost = _realtime(name) if self.realtime and name in PRIORITY else None
             self.procs[name] = subprocess.Popen(node_argv(name, *self.args[name]), stdout=log, stderr=subprocess.STDOUT,
                                                 start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
                                                 preexec_fn=boost)
+
+    def policy(self, name: str) -> str:
+        """The node's scheduling policy in words."""
+        pid = self.procs[name].pid
+        if os.sched_getscheduler(pid) == os.SCHED_FIFO:
+            return f"FIFO {os.sched_getparam(pid).sched_priority}"
+        return f"nice {os.getpriority(os.PRIO_PROCESS, pid)}"
 
     def alive(self) -> dict[str, bool]:
         return {n: p.poll() is None for n, p in self.procs.items()}
@@ -160,33 +178,39 @@ class GraphClient:
         self.reset_client = n.create_client(Trigger, "/watchdog/reset")
         self.sim_reset = n.create_client(Trigger, "/sim/reset")
         self.hw_params = n.create_client(SetParameters, "/fake_hardware/set_parameters")
+        self.node.create_timer(DRAIN_PERIOD, self._drain)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(n)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
-    def _recorder(self, topic):
-        def record(msg):
-            t = time.monotonic()
-            with self.lock:
-                self.logs[topic].append((t, msg))
-                if len(self.logs[topic]) > 20000:
-                    del self.logs[topic][:10000]
-        return record
+    def _drain(self) -> None:
+        """Move what the watched readers hold into the logs, with each message's arrival (DDS's
+        reception time): no Python callback per message, so watching a 500 Hz stream costs the
+        graph little CPU, and the arrival times are those of the reception, not of this drain."""
+        with self.lock:
+            for topic, sub in list(self._subs.items()):
+                log = self.logs[topic]
+                log.extend((t, m) for m, t in sub.take_timed())
+                if len(log) > 20000:
+                    del log[:10000]
 
     def watch(self, *topics: str) -> None:
         """Record these topics (of TOPICS) from now on."""
         for topic in topics:
             if topic not in self._subs:
                 typ, reliable = TOPICS[topic]
-                qos = QoSProfile(depth=50) if reliable else qos_profile_sensor_data
-                self._subs[topic] = self.node.create_subscription(typ, topic, self._recorder(topic), qos)
+                qos = QoSProfile(depth=POLL_DEPTH) if reliable else best_effort(POLL_DEPTH)
+                sub = PolledSubscription(self.node, typ, topic, qos)
+                with self.lock:
+                    self._subs[topic] = sub
 
     def unwatch(self, *topics: str) -> None:
         for topic in topics:
-            sub = self._subs.pop(topic, None)
+            with self.lock:
+                sub = self._subs.pop(topic, None)
             if sub is not None:
-                self.node.destroy_subscription(sub)
+                sub.destroy()
 
     def watch_force(self, on: bool = True) -> None:
         """Record /ft_sensor/compensated (or stop recording it)."""
@@ -194,6 +218,7 @@ class GraphClient:
 
     def close(self) -> None:
         self.executor.shutdown()
+        self.unwatch(*list(self._subs))
         self.node.destroy_node()
 
     # --- reading ----------------------------------------------------------------------------

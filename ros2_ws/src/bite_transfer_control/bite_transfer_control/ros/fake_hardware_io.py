@@ -23,6 +23,7 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 
 def stamp_msg(t: float) -> Time:
@@ -67,6 +68,7 @@ class FakeHardwarePublishers:
         self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10)) \
             if config.rates.use_sim_time else None
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self.stop_pub = node.create_publisher(Header, "/sim/arm_stopped", EVENTS)
         self.camera_process = None  # a ros.camera_publisher.CameraProcess when the camera is on
         self.initial_volume = 0.0
 
@@ -121,6 +123,11 @@ class FakeHardwarePublishers:
     def camera(self, stamp: float, snapshot) -> None:
         if self.camera_process is not None:
             self.camera_process.offer(stamp, snapshot)
+
+    def stopped(self, stamp: float, reason: str) -> None:
+        """/sim/arm_stopped: when the arm was told to stop (std_msgs/Header: the time the first zero
+        twist after a motion arrived, or the command timeout ran out; frame_id the reason)."""
+        self.stop_pub.publish(Header(stamp=stamp_msg(stamp), frame_id=reason))
 
     def diagnostics(self, stamp: float, counters: dict) -> None:
         msg = DiagnosticArray()

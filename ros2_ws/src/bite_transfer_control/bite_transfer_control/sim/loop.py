@@ -54,6 +54,7 @@ class Sink(Protocol):
     def clock(self, stamp: float) -> None: ...
     def camera(self, stamp: float, snapshot: SceneSnapshot) -> None: ...
     def diagnostics(self, stamp: float, counters: dict) -> None: ...
+    def stopped(self, stamp: float, reason: str) -> None: ...
 
 
 @dataclass
@@ -94,6 +95,8 @@ class SimLoop:
         self._delayed: collections.deque = collections.deque()
         self._rng = np.random.default_rng(seed)
         self._cmd = None  # (twist (6,), sim time accepted)
+        self._moving = False  # the command in force is a motion (a stop event when it ends)
+        self._latencies: list[float] = []  # [s] accepted commands' age at arrival since the last diagnostics
         self._calls: queue.Queue = queue.Queue()
         self._stop = threading.Event()
         self._ready = threading.Event()
@@ -144,6 +147,14 @@ class SimLoop:
             return f"stamp {age * 1e3:+.0f} ms from the clock (limit {self.rates.command_timeout * 1e3:.0f} ms)"
         self._cmd = (tw, self.k * self.dt)
         c.commands += 1
+        self.rates_seen.tick("cmd_twist")
+        if len(self._latencies) < 100000:
+            self._latencies.append(age)
+        if np.any(tw):
+            self._moving = True
+        elif self._moving:  # the first zero twist after a motion: when the arm was told to stop
+            self._moving = False
+            self._sink.stopped(time.time() if not self.rates.use_sim_time else self.now, "zero command")
         return None
 
     def call(self, fn: Callable[[SimWorld], object], timeout: float = 5.0):
@@ -224,6 +235,9 @@ class SimLoop:
         w, f, sink, c = self.world, self.faults, self._sink, self.counters
         cmd = self._cmd
         twist = cmd[0] if cmd is not None and t - cmd[1] <= self.rates.command_timeout else None
+        if twist is None and self._moving:  # the stream died mid-motion: the timeout stops the arm
+            self._moving = False
+            sink.stopped(self.now, "command timeout")
         w.head_offset = np.asarray(f.head_jerk, dtype=float)
         # the world senses (contacts, the person, the F/T model) only on the steps that publish F/T
         sense = not every["ft"] or k % every["ft"] == 0
@@ -296,7 +310,12 @@ class SimLoop:
     def diagnostics(self) -> dict:
         c = self.counters
         lag, self.max_lag = self.max_lag, 0.0
-        return {**self.rates_seen.report(), "steps": c.steps, "overruns": c.overruns,
+        latencies, self._latencies = np.asarray(self._latencies), []
+        # a command's age at arrival: for the admittance's, stamped with the F/T sample they answer,
+        # the latency from the sensor sample to the command the hardware gets
+        age = {"cmd_twist age median [ms]": round(float(np.median(latencies)) * 1e3, 2),
+               "cmd_twist age p99 [ms]": round(float(np.percentile(latencies, 99)) * 1e3, 2)} if len(latencies) else {}
+        return {**self.rates_seen.report(), **age, "steps": c.steps, "overruns": c.overruns,
                 "max lag [ms]": round(lag * 1e3, 1),
                 "commands accepted": c.commands,
                 "commands dropped (not finite)": c.dropped_nan, "commands dropped (stale)": c.dropped_stale,

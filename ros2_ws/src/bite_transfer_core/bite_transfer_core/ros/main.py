@@ -10,7 +10,8 @@ from collections.abc import Callable
 
 import rclpy
 import rclpy.exceptions
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
 
 EXIT_INVALID_PARAMETER = 2
 
@@ -22,6 +23,26 @@ def print_config(text: str) -> None:
     sys.stdout.write(text)
     sys.stdout.flush()
     os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def events_executor():
+    """rclpy's C++ EventsExecutor (rclpy.experimental, rclpy 7.1.5): about a third less CPU per
+    message than the SingleThreadedExecutor here, which on two shared cores is what keeps a 500 Hz
+    control loop punctual.  Spin it with :func:`spin` (its ``spin()`` ran no timers here)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+def spin(executor, context=None) -> None:
+    """Spin ``executor`` until ``context`` (the default one) shuts down."""
+    if isinstance(executor, Executor):
+        executor.spin()
+        return
+    context = context if context is not None else rclpy.get_default_context()
+    never = Future()
+    while context.ok():
+        executor.spin_until_future_complete(never, timeout_sec=1.0)
 
 
 def run_node(make_node: Callable[[], object], node_name: str, config_yaml: Callable[[], str],
@@ -48,7 +69,7 @@ def run_node(make_node: Callable[[], object], node_name: str, config_yaml: Calla
         executor = make_executor()
         executor.add_node(node)
         try:
-            executor.spin()
+            spin(executor, node.context)
         except Exception:  # a wait set that fails as Ctrl-C shuts the context down is the shutdown
             if rclpy.ok():
                 raise

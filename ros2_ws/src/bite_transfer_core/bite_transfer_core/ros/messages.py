@@ -64,3 +64,15 @@ def fill_mouth_state(msg, mouth: MouthModel, T_base_mouth: np.ndarray, stamp=Non
     msg.is_open = True
     msg.confidence = 1.0
     return msg
+
+
+def diagnostics_msg(name: str, stamp, values: dict, level=None, message: str = ""):
+    """A /diagnostics DiagnosticArray with one status ``name`` (OK unless ``level``) whose values
+    are ``values`` as strings."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = [DiagnosticStatus(level=DiagnosticStatus.OK if level is None else level, name=name,
+                                   message=message, values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+    return msg
