@@ -21,7 +21,15 @@ import numpy as np
 import pytest
 import rclpy
 from bite_transfer_control.ros import fault_matrix
-from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, node_argv, pose_msg, pose_of
+from bite_transfer_control.ros.control_graph import (
+    ControlGraph,
+    GraphClient,
+    node_argv,
+    pose_msg,
+    pose_of,
+    realtime_client,
+)
+from bite_transfer_core.realtime import set_normal
 from bite_transfer_core.transforms import invert_transform, rotation_angle
 from bite_transfer_msgs.action import ExecuteBite
 from bite_transfer_msgs.msg import FoodGeometry
@@ -42,6 +50,7 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 def graph(tmp_path_factory):
     log_dir = str(tmp_path_factory.mktemp("control_graph"))
     g = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir)
+    realtime_client()  # the graph runs under SCHED_FIFO: the test must not wait behind it
     rclpy.init()
     client = GraphClient(rclpy, "control_graph_test")
     try:
@@ -55,6 +64,7 @@ def graph(tmp_path_factory):
         client.close()
         g.stop()
         rclpy.try_shutdown()
+        set_normal()
 
 
 def result_of(client, handle, timeout=60.0):

@@ -18,6 +18,8 @@ only converts messages and parameters.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food
 from bite_transfer_core.parameters import check
@@ -101,6 +103,7 @@ class FakeHardware(Node):
         values = ros_params.current_values(self, fp.SCHEMA)
         if names & set(fp.FAULT_NAMES):
             self.loop.set_faults(fp.faults(values))
+            self.out.faults_set(time.time(), sorted(names & set(fp.FAULT_NAMES)))
         if names & set(fp.WORLD_NAMES):
             world_params = fp.world_params(values)
             self.loop.call(lambda w: w.with_params(**world_params.__dict__))

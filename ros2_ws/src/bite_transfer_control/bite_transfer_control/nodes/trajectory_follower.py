@@ -264,9 +264,15 @@ class TrajectoryFollowerNode(Node):
         self.nominal_pub.publish(msg)
 
     def _diagnostics(self) -> None:
+        if self._active is None:
+            self._drain()
+        now = time.monotonic()
         age, self._max_watchdog_age = self._max_watchdog_age, 0.0
         values = {"active": self._active is not None, **self.loop_rate.report(),
-                  "largest watchdog status age [ms]": round(age * 1e3, 1)}
+                  "largest watchdog status age [ms]": round(age * 1e3, 1),
+                  # the inputs' ages now (a node just started: what it has matched yet)
+                  "ee_pose age [ms]": round((now - (self._fork[1] if self._fork else -math.inf)) * 1e3, 1),
+                  "watchdog status age [ms]": round((now - self._watchdog[1]) * 1e3, 1)}
         self.diag_pub.publish(diagnostics_msg(tp.NODE_NAME, self.get_clock().now().to_msg(), values))
 
 

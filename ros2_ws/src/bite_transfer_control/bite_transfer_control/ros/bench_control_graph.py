@@ -70,13 +70,15 @@ def main(argv: list[str] | None = None) -> int:
     import psutil
     import rclpy
 
-    from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient
+    from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, realtime_client
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     log_dir = tempfile.mkdtemp(prefix="bench_control_graph_")
     graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=args.camera,
                          realtime=not args.normal_priority)
+    if not args.normal_priority:
+        realtime_client()
     rclpy.init()
     client = GraphClient(rclpy, "bench_control_graph")
     client.unwatch("/cmd_twist")  # the figures come from the nodes

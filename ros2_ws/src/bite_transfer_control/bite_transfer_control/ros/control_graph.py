@@ -25,6 +25,7 @@ import numpy as np
 from bite_transfer_core.realtime import set_fifo
 from bite_transfer_core.ros.polling import PolledSubscription
 from bite_transfer_core.ros.qos import best_effort
+from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import matrix_to_quat, pose_to_matrix
 from bite_transfer_msgs.action import CalibrateFT, ExecuteBite
 from bite_transfer_msgs.msg import BitePlan, MouthState
@@ -44,6 +45,7 @@ TOPICS = {  # topic: (type, reliable)
     "/watchdog/status": (DiagnosticArray, False), "/sim/mouth_state": (MouthState, False),
     "/ft_sensor/compensated": (WrenchStamped, False), "/cmd_twist_nominal": (TwistStamped, False),
     "/diagnostics": (DiagnosticArray, True), "/sim/arm_stopped": (Header, True),
+    "/sim/faults_set": (Header, True),
 }
 NODES = ("fake_hardware", "ft_compensator", "admittance_controller", "watchdog", "trajectory_follower")
 MOUTH_REMAP = ["-r", "/mouth_state:=/sim/mouth_state"]
@@ -56,6 +58,17 @@ POLL_DEPTH = 500  # messages a watched reader holds (a 500 Hz stream for a secon
 # permission the nodes fall back to nice -5 (then the graph is not punctual on two cores).
 PRIORITY = {"fake_hardware": 45, "watchdog": 40, "admittance_controller": 35, "ft_compensator": 35,
             "trajectory_follower": 30}
+
+
+CLIENT_PRIORITY = 20  # the harness (test, benchmark): below every node, above the normal processes
+
+
+def realtime_client() -> str:
+    """Call before rclpy.init(): this process's main thread, and the threads it starts from now
+    on (DDS's, the executor's), under SCHED_FIFO ``CLIENT_PRIORITY``.  Under the normal policy
+    the harness waited hundreds of ms for a core behind the real-time graph, so it injected its
+    faults and read its answers late.  ``set_normal()`` (core realtime.py) undoes it."""
+    return set_fifo(CLIENT_PRIORITY)
 
 
 def _realtime(name: str):
@@ -171,7 +184,7 @@ class GraphClient:
         # only /cmd_twist is always recorded; the others while watched (watch/unwatch, and latest()
         # subscribes for a moment): on 2 cores every Python subscriber takes CPU from the graph
         self._subs: dict[str, object] = {}
-        self.watch("/cmd_twist")
+        self.watch("/cmd_twist", "/sim/arm_stopped", "/sim/faults_set")
         self.execute = ActionClient(n, ExecuteBite, "/execute_bite")
         self.calibrate = ActionClient(n, CalibrateFT, "/calibrate_ft")
         self.estop_client = n.create_client(Trigger, "/watchdog/estop")
@@ -272,23 +285,53 @@ class GraphClient:
         return self.wait(client.call_async(Trigger.Request()), timeout)
 
     def set_hw(self, **values) -> float:
-        """Set fake_hardware parameters; the monotonic time the answer came (the fault is in effect)."""
+        """Set fake_hardware parameters; the monotonic time they took effect: for fault parameters
+        the fake hardware's /sim/faults_set event (its clock, not this client's late reception),
+        else the time the answer came."""
         if not self.hw_params.wait_for_service(timeout_sec=5.0):
             raise TimeoutError("/fake_hardware/set_parameters not available")
+        t0 = time.monotonic()
         req = SetParameters.Request(parameters=[parameter(k, v) for k, v in values.items()])
         res = self.wait(self.hw_params.call_async(req), 5.0)
         if not all(r.successful for r in res.results):
             raise RuntimeError(f"fake_hardware refused {values}: {[r.reason for r in res.results]}")
-        return time.monotonic()
+        answered = time.monotonic()
+        if not any(k.startswith("fault_") for k in values):
+            return answered
+        offset = time.monotonic() - time.time()
+        while time.monotonic() < answered + 2.0:
+            for _, m in self.since("/sim/faults_set", -math.inf):
+                t = to_seconds(m.stamp) + offset
+                if t >= t0 and set(m.frame_id.split(",")) & set(values):
+                    return t
+            time.sleep(0.005)
+        return answered
 
     def wait_ready(self, timeout: float = 60.0) -> None:
-        """Every server up and the watchdog publishing."""
+        """Every server up, the watchdog publishing, and the follower receiving the pose and the
+        watchdog (a node just (re)started matches its readers in 1-3 s here; its /diagnostics say)."""
         deadline = time.monotonic() + timeout
         for client in (self.execute, self.calibrate):
             if not client.wait_for_server(timeout_sec=max(0.1, deadline - time.monotonic())):
                 raise TimeoutError(f"{client._action_name} not available")
         self.latest("/watchdog/status", max(0.1, deadline - time.monotonic()))
         self.latest("/ee_pose", max(0.1, deadline - time.monotonic()))
+        watched = "/diagnostics" in self._subs
+        self.watch("/diagnostics")
+        t0 = time.monotonic()
+        try:
+            while time.monotonic() < deadline:
+                for _, m in self.since("/diagnostics", t0):
+                    for st in m.status:
+                        v = {kv.key: kv.value for kv in st.values}
+                        ages = (v.get(k, "inf") for k in ("ee_pose age [ms]", "watchdog status age [ms]"))
+                        if st.name == "trajectory_follower" and all(float(a) < 200.0 for a in ages):
+                            return
+                time.sleep(0.05)
+            raise TimeoutError("the trajectory_follower does not receive /ee_pose and /watchdog/status")
+        finally:
+            if not watched:
+                self.unwatch("/diagnostics")
 
     def reset_watchdog(self, timeout: float = 5.0) -> str:
         deadline = time.monotonic() + timeout
@@ -341,13 +384,20 @@ class GraphClient:
     def cancel(self, handle):
         return self.on_executor(handle.cancel_goal_async)
 
-    def first_zero_twist(self, t0: float) -> float | None:
-        """Arrival time of the first all-zero /cmd_twist at or after t0 (None: none)."""
-        for t, m in self.since("/cmd_twist", t0):
-            tw = m.twist
-            if not any((tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z)):
-                return t
-        return None
+    def first_stop(self, t0: float, wait: float = 2.0) -> tuple[float, str] | None:
+        """(monotonic time, reason) of the first /sim/arm_stopped at or after t0 [s, monotonic]: when the
+        fake hardware got the first zero twist after a motion, or its command timeout ran out (its
+        own clock: a late reception here does not enter the figure).  None: none within ``wait``."""
+        offset = time.monotonic() - time.time()
+        deadline = time.monotonic() + wait
+        while True:
+            for _, m in self.since("/sim/arm_stopped", -math.inf):
+                t = to_seconds(m.stamp) + offset
+                if t >= t0:
+                    return t, m.frame_id
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.01)
 
     def arm_still(self, t0: float) -> float | None:
         """Arrival time of the first /joint_states at or after t0 with every velocity zero."""

@@ -69,6 +69,7 @@ class FakeHardwarePublishers:
             if config.rates.use_sim_time else None
         self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self.stop_pub = node.create_publisher(Header, "/sim/arm_stopped", EVENTS)
+        self.fault_pub = node.create_publisher(Header, "/sim/faults_set", EVENTS)
         self.camera_process = None  # a ros.camera_publisher.CameraProcess when the camera is on
         self.initial_volume = 0.0
 
@@ -128,6 +129,11 @@ class FakeHardwarePublishers:
         """/sim/arm_stopped: when the arm was told to stop (std_msgs/Header: the time the first zero
         twist after a motion arrived, or the command timeout ran out; frame_id the reason)."""
         self.stop_pub.publish(Header(stamp=stamp_msg(stamp), frame_id=reason))
+
+    def faults_set(self, stamp: float, names: list[str]) -> None:
+        """/sim/faults_set: when fault parameters took effect (std_msgs/Header: the wall time the
+        loop got them, frame_id the parameters' names, comma-separated)."""
+        self.fault_pub.publish(Header(stamp=stamp_msg(stamp), frame_id=",".join(names)))
 
     def diagnostics(self, stamp: float, counters: dict) -> None:
         msg = DiagnosticArray()

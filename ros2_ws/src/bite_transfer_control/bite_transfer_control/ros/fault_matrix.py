@@ -6,9 +6,10 @@ Starts the control graph (ros/control_graph.py: fake_hardware without camera, ft
 admittance_controller, watchdog, trajectory_follower), calibrates the F/T sensor, then per row
 and repetition: resets the simulation and the watchdog, sends a bite (a straight 6 cm path
 toward the mouth at 0.05 m/s), injects the fault 0.4 s in, and measures the time from the
-injection to the first zero twist on /cmd_twist (what the fake hardware receives; for the
-killed follower, which can send nothing, to the first /joint_states with every velocity
-zero: the hardware's command timeout), the goal's final status, and that every node is alive
+injection to the moment the fake hardware was told to stop (its /sim/arm_stopped event, on its
+own clock: the first zero twist it received after the motion, or its command timeout running
+out; for the killed follower the admittance's one explicit zero 50 ms after the last nominal or
+the timeout, whichever comes first), the goal's final status, and that every node is alive
 afterwards (a killed node is restarted).  Prints a table (median and max latency per row) and
 writes ``fault_matrix.md`` and ``fault_matrix.json`` to ``--out``.  Exit status 0 when every
 row stopped within its bound, 1 otherwise.
@@ -131,15 +132,10 @@ def run_trial(row: Row, graph, client) -> Trial:
     if result_future.done():
         return Trial(row.name, None, status_name(result_future.result().result.status), all(graph.alive().values()),
                      "the bite ended before the fault: " + result_future.result().result.message)
-    if row.name == "follower_killed":
-        client.watch("/joint_states")
     t_inject = inject(row.name, graph, client, handle)
     time.sleep(0.5)
-    if row.name == "follower_killed":
-        t_stop = client.arm_still(t_inject)
-        client.unwatch("/joint_states")
-    else:
-        t_stop = client.first_zero_twist(t_inject)
+    stop = client.first_stop(t_inject)
+    t_stop = None if stop is None else stop[0]
     status, message = "", ""
     if row.name != "follower_killed":
         try:
@@ -162,12 +158,13 @@ def run_trial(row: Row, graph, client) -> Trial:
 def run(reps: int, rows=ROWS, log_dir: str | None = None, progress=print) -> list[RowResult]:
     import rclpy
 
-    from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient
+    from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, realtime_client
 
     log_dir = log_dir or tempfile.mkdtemp(prefix="fault_matrix_")
     graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir)
     own = not rclpy.ok()
     if own:
+        progress(f"fault_matrix: this harness under {realtime_client()}")
         rclpy.init()
     client = GraphClient(rclpy, "fault_matrix")
     results = [RowResult(r.name, r.what, r.bound) for r in rows]
@@ -225,8 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         with open(os.path.join(args.out, "fault_matrix.md"), "w") as f:
             f.write(f"# Fault matrix ({args.reps} repetitions per row; "
                     f"`python -m bite_transfer_control.ros.fault_matrix --reps {args.reps} --out DIR`)\n\n"
-                    "Latency: from the injected fault to the first zero twist on /cmd_twist (the killed follower: "
-                    "to the first /joint_states with the arm still).\n\n" + text + "\n")
+                    "Latency: from the injected fault to the first zero twist the fake hardware received on "
+                    "/cmd_twist after the motion, or its command timeout (/sim/arm_stopped, on the hardware's "
+                    "clock).\n\n" + text + "\n")
         with open(os.path.join(args.out, "fault_matrix.json"), "w") as f:
             json.dump([{**asdict(r), "ok": r.ok} for r in results], f, indent=2)
     return 0 if all(r.ok for r in results) else 1
