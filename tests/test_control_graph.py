@@ -37,10 +37,8 @@ from bite_transfer_msgs.srv import PlanBite
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosproc import ROOT, process
 
-# On the 2-core machine the five Python nodes, the test and the simulation share the CPU, and a
-# watchdog status now and then comes later than the follower's 80 ms (a safe, spurious stop: see
-# the control README).  A bite that such a stop ended early is run again, at most this often.
-SPURIOUS_RETRIES = 2
+# The graph runs under SCHED_FIFO and this test just below it (control_graph.PRIORITY): no retries;
+# a spurious watchdog stop (a status older than the follower's 50 ms) fails the test.
 pytestmark = pytest.mark.control_graph
 PLANNER_CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -120,14 +118,8 @@ def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
     goal_rel = invert_transform(plan_mouth) @ pose_of(res.plan.fork_poses[-1])
     client.set_hw(head_motion_amplitude=[0.0, 0.01, 0.005], head_motion_period=12.0)
     try:
-        for attempt in range(SPURIOUS_RETRIES + 1):
-            handle = client.send_bite(res.plan, req.mouth)
-            out = result_of(client, handle, 90.0)
-            if out.status != ExecuteBite.Result.ABORTED_WATCHDOG or attempt == SPURIOUS_RETRIES:
-                break
-            client.trigger(client.sim_reset)  # back to the start (the plan starts at home)
-            time.sleep(0.5)
-            client.reset_watchdog()
+        handle = client.send_bite(res.plan, req.mouth)
+        out = result_of(client, handle, 90.0)
         assert out.status == ExecuteBite.Result.SUCCEEDED, out.message
         fork = pose_of(client.latest("/ee_pose")[1].pose)
         mouth = pose_of(client.latest("/sim/mouth_state")[1].pose)
@@ -220,10 +212,7 @@ def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(g
 @pytest.mark.parametrize("row", fault_matrix.ROWS, ids=[r.name for r in fault_matrix.ROWS])
 def test_the_fault_matrix_stops_the_arm(graph, row):
     g, client = graph
-    for _ in range(SPURIOUS_RETRIES + 1):  # a bite that a spurious stop ended before the fault is run again
-        trial = fault_matrix.run_trial(row, g, client)
-        if not trial.message.startswith("the bite ended before the fault"):
-            break
+    trial = fault_matrix.run_trial(row, g, client)
     assert trial.latency is not None and trial.latency <= row.bound, trial
     assert trial.status in row.expected, trial
     assert trial.alive, trial

@@ -167,17 +167,22 @@ def test_calibration_recovers_the_payload_and_a_restart_loads_it(sim, tmp_path):
         assert values(status)["file"] == str(path)
         time.sleep(0.5)
         m_raw, m_comp, m_status = sim.mark("/ft_sensor/raw"), sim.mark(COMPENSATED), sim.mark(STATUS)
-        time.sleep(2.2)
+        time.sleep(3.2)
         raw, comp = sim.since("/ft_sensor/raw", m_raw), [msg for _, msg in sim.since(COMPENSATED, m_comp)]
         mean = forces(comp).mean(0)
-        # the node's own counters over at least 1 s (this probe may drop messages on a busy machine)
-        first, last = (values(msg.status[0]) for msg in (sim.since(STATUS, m_status)[0][1],
-                                                          sim.since(STATUS, m_status)[-1][1]))
-        d = {k: int(last[k]) - int(first[k]) for k in ("raw", "compensated", "skipped_no_pose")}
+        # the node's own counters between its first and last status here, by their stamps (this
+        # probe may drop messages on a busy machine, and get two statuses close together)
+        statuses = [msg for _, msg in sim.since(STATUS, m_status)]
+        first, last = min(statuses, key=lambda m: to_seconds(m.header.stamp)), \
+            max(statuses, key=lambda m: to_seconds(m.header.stamp))
+        span = to_seconds(last.header.stamp) - to_seconds(first.header.stamp)
+        d = {k: int(values(last.status[0])[k]) - int(values(first.status[0])[k])
+             for k in ("raw", "compensated", "skipped_no_pose")}
         print(f"restarted: compensated mean at rest {np.round(mean, 4).tolist()} N over {len(comp)} samples "
-              f"received ({len(raw)} raw received); the node's counters over >= 1 s: {d}")
+              f"received ({len(raw)} raw received); the node's counters over {span:.2f} s: {d}")
         assert len(comp) > 100 and np.all(np.abs(mean) < 0.05)
-        assert d["raw"] >= 250 and d["compensated"] == d["raw"] - d["skipped_no_pose"]
+        assert span >= 1.0, f"{len(statuses)} statuses in 3.2 s"
+        assert d["raw"] >= 250 * span and d["compensated"] == d["raw"] - d["skipped_no_pose"]
         assert d["skipped_no_pose"] <= 0.05 * d["raw"]  # one compensated wrench per raw sample
         stamps = {to_seconds(msg.header.stamp) for _, msg in raw}
         assert sum(to_seconds(c.header.stamp) in stamps for c in comp) >= 0.5 * len(comp)  # stamped as the raw

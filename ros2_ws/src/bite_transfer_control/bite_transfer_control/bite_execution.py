@@ -52,7 +52,7 @@ class ExecutionLimits:
     """What ends a bite early (units in the comments)."""
 
     max_force: float = 3.0            # [N] compensated force above this: ABORTED_FORCE
-    watchdog_timeout: float = 0.08    # [s] no watchdog status for this long: ABORTED_WATCHDOG
+    watchdog_timeout: float = 0.05    # [s] no watchdog status for this long: ABORTED_WATCHDOG
     mouth_timeout: float = 0.3        # [s] no /mouth_state this long: MOUTH_LOST (9 frames at 30 Hz)
     force_timeout: float = 0.3        # [s] no compensated force this long: ABORTED_FORCE (moving blind)
     start_tolerance: float = 0.03     # [m] the plan's first pose this near the fork now

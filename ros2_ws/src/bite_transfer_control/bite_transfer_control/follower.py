@@ -32,7 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from bite_transfer_core.metric import pose_distance
-from bite_transfer_core.transforms import interpolate_poses, rotation_angle, validate_transforms
+from bite_transfer_core.transforms import (
+    interpolate_poses,
+    matrix_to_rotvec,
+    rotation_angle,
+    rotvec_to_matrix,
+    validate_transforms,
+)
 from scipy.spatial.transform import Rotation
 
 __all__ = ["FollowerCommand", "FollowerParams", "TrajectoryFollower", "densify", "pose_distance"]
@@ -132,7 +138,7 @@ class TrajectoryFollower:
         u = (s - self._times[k]) / self._durations[k]
         t = np.eye(4)
         r_k = self.path[k, :3, :3]
-        t[:3, :3] = r_k @ Rotation.from_rotvec(u * self._body_rotvec[k]).as_matrix()
+        t[:3, :3] = r_k @ rotvec_to_matrix(u * self._body_rotvec[k])
         t[:3, 3] = self.path[k, :3, 3] + u * self._dpos[k]
         return t, self._dpos[k] / self._durations[k], r_k @ self._body_rotvec[k] / self._durations[k]
 
@@ -180,5 +186,5 @@ class TrajectoryFollower:
         dp = t_target[:3, 3] - t_fork[:3, 3]
         r = t_target[:3, :3] @ t_fork[:3, :3].T  # rotation still to go, in base
         if vector:
-            return dp, Rotation.from_matrix(r).as_rotvec()
+            return dp, matrix_to_rotvec(r)
         return dp, float(rotation_angle(t_fork[:3, :3], t_target[:3, :3]))

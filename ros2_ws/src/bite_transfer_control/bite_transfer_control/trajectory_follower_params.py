@@ -43,7 +43,7 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=Range(0.0, 50.0, "(]")),
     ParamDef("force_timeout", "float", 0.3, "no compensated force this long ends the bite ABORTED_FORCE", "s",
              range=Range(0.0, 2.0, "(]")),
-    ParamDef("watchdog_timeout", "float", 0.08, "no /watchdog/status this long ends the bite ABORTED_WATCHDOG", "s",
+    ParamDef("watchdog_timeout", "float", 0.05, "no /watchdog/status this long ends the bite ABORTED_WATCHDOG", "s",
              range=Range(0.0, 1.0, "(]")),
     ParamDef("mouth_timeout", "float", 0.3, "no /mouth_state this long ends the bite MOUTH_LOST (one that says "
              "not detected ends it at once)", "s", range=Range(0.0, 5.0, "(]")),

@@ -33,7 +33,7 @@ trajectory_follower:
     # no compensated force this long ends the bite ABORTED_FORCE [s]; in (0, 2]
     force_timeout: 0.3
     # no /watchdog/status this long ends the bite ABORTED_WATCHDOG [s]; in (0, 1]
-    watchdog_timeout: 0.08
+    watchdog_timeout: 0.05
     # no /mouth_state this long ends the bite MOUTH_LOST (one that says not detected ends it at once) [s]; in (0, 5]
     mouth_timeout: 0.3
     # the mouth moving this far between two messages ends the bite MOUTH_LOST [m]; in (0, 0.5]

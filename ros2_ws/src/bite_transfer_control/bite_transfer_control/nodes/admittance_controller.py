@@ -40,6 +40,7 @@ import time
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAME
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.cdr import decode_stamped6, encode_stamped6
 from bite_transfer_core.ros.main import events_executor, run_node
 from bite_transfer_core.ros.messages import diagnostics_msg
 from bite_transfer_core.ros.polling import PolledSubscription
@@ -91,8 +92,9 @@ class AdmittanceController(Node):
         # the force sample clocks the loop; the status and the nominal are drained just before it is
         # used, so they are current even after a stall of this process
         self._statuses = PolledSubscription(self, DiagnosticArray, "/watchdog/status", best_effort(POLL_DEPTH))
-        self._nominals = PolledSubscription(self, TwistStamped, "/cmd_twist_nominal", command(POLL_DEPTH))
-        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, best_effort(10, FT_DEADLINE))
+        self._nominals = PolledSubscription(self, TwistStamped, "/cmd_twist_nominal", command(POLL_DEPTH), raw=True)
+        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, best_effort(10, FT_DEADLINE),
+                                 raw=True)
         self.create_timer(SUPERVISION_PERIOD, self._supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.loop_rate = RateMeter()  # a tick per /cmd_twist answering a force sample
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
@@ -131,10 +133,16 @@ class AdmittanceController(Node):
                        "/cmd_twist_nominal comes: zero twist")
             self._stop()
 
-    def _on_force(self, msg: WrenchStamped) -> None:
+    def _on_force(self, data: bytes) -> None:
+        """A compensated sample's bytes (core ros/cdr.py: no message objects at 500 Hz)."""
         now = time.monotonic()
         self._force_arrival = now
-        stamp = to_seconds(msg.header.stamp)
+        try:
+            sec, nsec, frame_id, wrench = decode_stamped6(data)
+        except ValueError as exc:
+            self._warn("undecodable", f"/ft_sensor/compensated: {exc}")
+            return
+        stamp = sec + nsec * 1e-9
         dt = None if self._last_stamp is None else stamp - self._last_stamp
         self._last_stamp = stamp
         c = self.config
@@ -145,17 +153,16 @@ class AdmittanceController(Node):
         if not self._watchdog_ok(clock_now):
             self._stop()
             return
-        if msg.header.frame_id != BASE_FRAME:
-            self._warn("frame", f"/ft_sensor/compensated in frame '{msg.header.frame_id}', not '{BASE_FRAME}': "
+        if frame_id != BASE_FRAME:
+            self._warn("frame", f"/ft_sensor/compensated in frame '{frame_id}', not '{BASE_FRAME}': "
                        "zero twist")
             self._stop()
             return
         if dt is None or not 0.0 < dt <= c.max_dt:
             self.filter.reset()
             dt = DEFAULT_DT
-        f = msg.wrench.force
         try:
-            twist, mode = self.filter.step([f.x, f.y, f.z], self._nominal[0], dt)
+            twist, mode = self.filter.step(wrench[:3], self._nominal[0], dt)
         except ValueError as exc:  # NaN/inf force or nominal
             self._warn("invalid", f"{exc}: zero twist")
             self._stop()
@@ -164,18 +171,22 @@ class AdmittanceController(Node):
             self._mode = mode
             self.get_logger().info("force beyond the band: the force command" if mode == FORCE else
                                    "force inside the band: the nominal twist")
-        self._publish(twist, msg.header.stamp)
+        self._publish(twist, (sec, nsec))
 
-    def _on_nominal(self, msg: TwistStamped) -> None:
+    def _on_nominal(self, data: bytes) -> None:
         if self._mode == STOPPED:
             self._mode = None
-        v, w = msg.twist.linear, msg.twist.angular
-        twist = np.array([v.x, v.y, v.z, w.x, w.y, w.z])
-        if msg.header.frame_id != BASE_FRAME:
-            self._warn("nominal frame", f"/cmd_twist_nominal in frame '{msg.header.frame_id}', not "
+        try:
+            sec, nsec, frame_id, values = decode_stamped6(data)
+        except ValueError as exc:
+            self._warn("undecodable nominal", f"/cmd_twist_nominal: {exc}")
+            return
+        twist = np.array(values)
+        if frame_id != BASE_FRAME:
+            self._warn("nominal frame", f"/cmd_twist_nominal in frame '{frame_id}', not "
                        f"'{BASE_FRAME}': zero twist")
             twist = np.full(6, np.nan)  # the filter refuses it: zero twists while it is the latest
-        self._nominal = (twist, to_seconds(msg.header.stamp))
+        self._nominal = (twist, sec + nsec * 1e-9)
 
     def _on_watchdog(self, msg: DiagnosticArray) -> None:
         status = next((s for s in msg.status if s.name == WATCHDOG_NAME), None)
@@ -204,17 +215,12 @@ class AdmittanceController(Node):
         self._mode = None
         self._publish(ZERO)
 
-    def _publish(self, twist: np.ndarray, stamp=None) -> None:
-        """``stamp``: that of the F/T sample the twist answers (the latency from the sensor to the
-        command is then readable downstream); the node's clock when None."""
-        msg = TwistStamped()
-        msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
-        msg.header.frame_id = BASE_FRAME
-        t = msg.twist
-        t.linear.x, t.linear.y, t.linear.z = float(twist[0]), float(twist[1]), float(twist[2])
-        t.angular.x, t.angular.y, t.angular.z = float(twist[3]), float(twist[4]), float(twist[5])
+    def _publish(self, twist: np.ndarray, stamp: tuple[int, int] | None = None) -> None:
+        """``stamp``: (sec, nanosec) of the F/T sample the twist answers (the latency from the
+        sensor to the command is then readable downstream); the node's clock when None."""
+        sec, nsec = stamp if stamp is not None else self.get_clock().now().seconds_nanoseconds()
         try:
-            self._pub.publish(msg)
+            self._pub.publish(encode_stamped6(sec, nsec, BASE_FRAME, [float(v) for v in twist]))
         except Exception:  # rclpy's RCLError once Ctrl-C has shut the context down under this callback
             if self.context.ok():
                 raise

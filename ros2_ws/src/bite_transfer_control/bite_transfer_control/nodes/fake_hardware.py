@@ -24,9 +24,9 @@ import numpy as np
 from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food
 from bite_transfer_core.parameters import check
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.cdr import decode_stamped6
 from bite_transfer_core.ros.main import events_executor, run_node
 from bite_transfer_core.ros.qos import command
-from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import pose_to_matrix
 from bite_transfer_msgs.srv import SetFood, SetPerson
 from geometry_msgs.msg import TwistStamped
@@ -73,7 +73,7 @@ class FakeHardware(Node):
         self.context.on_shutdown(self._request_stop)
         self.loop.set_faults(cfg.faults)
         self._last_warn = -1e9
-        self.create_subscription(TwistStamped, "/cmd_twist", self._on_twist, command(10))
+        self.create_subscription(TwistStamped, "/cmd_twist", self._on_twist, command(10), raw=True)
         # one executor thread: rclpy's MultiThreadedExecutor holds the GIL so much that the physics
         # thread lagged (4-6 overruns of 50 ms in 3 s, a third of /cmd_twist lost); the services
         # wait at most a step or two for the physics thread
@@ -89,10 +89,14 @@ class FakeHardware(Node):
             f"{r.camera:g} Hz; a {food.food_type} of {food.volume * 1e6:.1f} cm^3 on the fork")
 
     # --- in -----------------------------------------------------------------------------
-    def _on_twist(self, msg: TwistStamped) -> None:
-        t = msg.twist
-        twist = [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
-        reason = self.loop.command(twist, to_seconds(msg.header.stamp), msg.header.frame_id)
+    def _on_twist(self, data: bytes) -> None:
+        """A /cmd_twist's bytes (core ros/cdr.py: no message object at 500 Hz)."""
+        try:
+            sec, nsec, frame_id, twist = decode_stamped6(data)
+        except ValueError as exc:
+            reason = f"undecodable: {exc}"
+        else:
+            reason = self.loop.command(twist, sec + nsec * 1e-9, frame_id)
         now = self.loop.now
         if reason is not None and now - self._last_warn > WARN_PERIOD:
             self._last_warn = now

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAME
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.cdr import decode_stamped6, encode_stamped6
 from bite_transfer_core.ros.main import events_executor, run_node
 from bite_transfer_core.ros.qos import command
 from bite_transfer_core.ros.time import to_seconds
@@ -82,7 +83,7 @@ class FTCompensator(Node):
             lambda _: setattr(self, "tolerance", float(self.get_parameter("pose_lookup_tolerance").value)))
         self.tolerance = cfg.pose_lookup_tolerance
         self.history = PoseHistory(cfg.pose_history)
-        self.counts = {"raw": 0, "compensated": 0, "skipped_no_pose": 0, "bad_poses": 0}
+        self.counts = {"raw": 0, "compensated": 0, "skipped_no_pose": 0, "bad_poses": 0, "undecodable": 0}
         self.latest_pose: tuple[float, np.ndarray] | None = None
         self.calibration, self.reason = store.load(cfg.calibration_file)
         if self.calibration is None:
@@ -97,7 +98,7 @@ class FTCompensator(Node):
                                               sensor_qos(10, COMPENSATED_DEADLINE))
         self.status_pub = self.create_publisher(DiagnosticArray, "/ft_compensator/status", LATCHED)
         self.twist_pub = self.create_publisher(TwistStamped, "/cmd_twist", command())
-        self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, sensor_qos(10))
+        self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, sensor_qos(10), raw=True)
         self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, sensor_qos(10))
         self.action = ActionServer(self, CalibrateFT, "/calibrate_ft", execute_callback=self._execute,
                                    goal_callback=self._on_goal, cancel_callback=self._on_cancel)
@@ -107,15 +108,19 @@ class FTCompensator(Node):
         self.publish_status()
 
     # --- the stream -----------------------------------------------------------------------
-    def _on_raw(self, msg: WrenchStamped) -> None:
+    def _on_raw(self, data: bytes) -> None:
+        """A raw sample's bytes (core ros/cdr.py: no message objects at 500 Hz)."""
         self.counts["raw"] += 1
         run, cal = self.run, self.calibration
         if cal is None and (run is None or run.seq is None):
             return
-        w = msg.wrench
-        force = np.array((w.force.x, w.force.y, w.force.z))
-        torque = np.array((w.torque.x, w.torque.y, w.torque.z))
-        stamp = to_seconds(msg.header.stamp)
+        try:
+            sec, nsec, _, w = decode_stamped6(data)
+        except ValueError:
+            self.counts["undecodable"] += 1
+            return
+        force, torque = np.array(w[:3]), np.array(w[3:])
+        stamp = sec + nsec * 1e-9
         if run is not None and run.seq is not None:
             run.seq.add_sample(stamp, force, torque)
         if cal is None:
@@ -125,13 +130,7 @@ class FTCompensator(Node):
             self.counts["skipped_no_pose"] += 1
             return
         f, t = tip_wrench(cal, force, torque, rot, self.config.sensor_offset)  # NaN in, NaN out
-        out = WrenchStamped()
-        out.header.stamp = msg.header.stamp
-        out.header.frame_id = BASE_FRAME
-        o = out.wrench
-        o.force.x, o.force.y, o.force.z = float(f[0]), float(f[1]), float(f[2])
-        o.torque.x, o.torque.y, o.torque.z = float(t[0]), float(t[1]), float(t[2])
-        self.comp_pub.publish(out)
+        self.comp_pub.publish(encode_stamped6(sec, nsec, BASE_FRAME, (*f.tolist(), *t.tolist())))
         self.counts["compensated"] += 1
 
     def _on_pose(self, msg: PoseStamped) -> None:

@@ -25,6 +25,7 @@ import time
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAMES
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.cdr import decode_stamped6, encode_stamped6
 from bite_transfer_core.ros.main import events_executor, run_node
 from bite_transfer_core.ros.messages import diagnostics_msg
 from bite_transfer_core.ros.polling import PolledSubscription
@@ -83,7 +84,8 @@ class TrajectoryFollowerNode(Node):
         self._poses = PolledSubscription(self, PoseStamped, "/ee_pose", best_effort(POLL_DEPTH))
         self._mouths = PolledSubscription(self, MouthState, "/mouth_state", best_effort(POLL_DEPTH))
         self._statuses = PolledSubscription(self, DiagnosticArray, "/watchdog/status", best_effort(POLL_DEPTH))
-        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, qos_profile_sensor_data)
+        self.create_subscription(WrenchStamped, "/ft_sensor/compensated", self._on_force, qos_profile_sensor_data,
+                                 raw=True)
         self.nominal_pub = self.create_publisher(TwistStamped, "/cmd_twist_nominal", command())
         self.active_pub = self.create_publisher(Bool, "/transfer_active", LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
@@ -131,10 +133,14 @@ class TrajectoryFollowerNode(Node):
             if st.name == "watchdog":
                 self._watchdog = (st.level == DiagnosticStatus.ERROR, time.monotonic() - age)
 
-    def _on_force(self, msg: WrenchStamped) -> None:
-        f = msg.wrench.force
+    def _on_force(self, data: bytes) -> None:
+        """A compensated sample's bytes (core ros/cdr.py: no message objects at 500 Hz)."""
         now = time.monotonic()
-        self._force = (math.sqrt(f.x * f.x + f.y * f.y + f.z * f.z), now)
+        try:
+            fx, fy, fz = decode_stamped6(data)[3][:3]
+        except ValueError:
+            fx = fy = fz = math.nan  # an unreadable force is no force: the limit check stops the bite
+        self._force = (math.sqrt(fx * fx + fy * fy + fz * fz), now)
         if self._active is not None and (self._last_tick is None or now - self._last_tick >= 0.8 / self.rate):
             self._tick()
 
@@ -256,12 +262,8 @@ class TrajectoryFollowerNode(Node):
                                                               force=float(f) if math.isfinite(f) else 0.0))
 
     def _publish(self, twist) -> None:
-        msg = TwistStamped()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = "base"
-        msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(x) for x in twist[:3])
-        msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = (float(x) for x in twist[3:])
-        self.nominal_pub.publish(msg)
+        sec, nsec = self.get_clock().now().seconds_nanoseconds()
+        self.nominal_pub.publish(encode_stamped6(sec, nsec, "base", [float(x) for x in twist]))
 
     def _diagnostics(self) -> None:
         if self._active is None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import time
 
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.cdr import decode_stamped6
 from bite_transfer_core.ros.main import events_executor, run_node
 from bite_transfer_core.ros.polling import PolledSubscription
 from bite_transfer_core.ros.qos import LATCHED, best_effort
@@ -46,16 +47,6 @@ FT_DEADLINE = 0.05  # [s] requested of the F/T streams (>= the 10 ms their publi
 STALL_PERIODS = 2.5  # a tick later than this many periods after the previous one: this process stalled
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, FAULT: DiagnosticStatus.ERROR}
 POLL_DEPTH = 50  # messages kept between two ticks (500 Hz x 5 ms = 2.5; room for a stall of 100 ms)
-
-
-def wrench_values(msg: WrenchStamped) -> list[float]:
-    f, t = msg.wrench.force, msg.wrench.torque
-    return [f.x, f.y, f.z, t.x, t.y, t.z]
-
-
-def twist_values(msg: TwistStamped) -> list[float]:
-    v, w = msg.twist.linear, msg.twist.angular
-    return [v.x, v.y, v.z, w.x, w.y, w.z]
 
 
 def status_msg(status: WatchdogStatus, stamp, extra: dict) -> DiagnosticArray:
@@ -87,10 +78,12 @@ class WatchdogNode(Node):
                                           best_effort(10, 2.0 / values["rate"]))
         # the three 500 Hz streams are drained at every tick (core ros/polling.py) rather than one
         # executor callback per message: a fifth of a core less, and a punctual heartbeat
-        self._raw = PolledSubscription(self, WrenchStamped, "/ft_sensor/raw", best_effort(POLL_DEPTH, FT_DEADLINE))
+        # (their bytes: core ros/cdr.py)
+        self._raw = PolledSubscription(self, WrenchStamped, "/ft_sensor/raw", best_effort(POLL_DEPTH, FT_DEADLINE),
+                                       raw=True)
         self._compensated = PolledSubscription(self, WrenchStamped, "/ft_sensor/compensated",
-                                               best_effort(POLL_DEPTH, FT_DEADLINE))
-        self._cmds = PolledSubscription(self, TwistStamped, "/cmd_twist", best_effort(POLL_DEPTH))
+                                               best_effort(POLL_DEPTH, FT_DEADLINE), raw=True)
+        self._cmds = PolledSubscription(self, TwistStamped, "/cmd_twist", best_effort(POLL_DEPTH), raw=True)
         self.create_subscription(MouthState, "/mouth_state", self._on_mouth, best_effort(1))
         self.create_subscription(Bool, "/transfer_active", self._on_transfer, LATCHED)
         self.create_service(Trigger, "/watchdog/estop", self._on_estop)
@@ -103,12 +96,14 @@ class WatchdogNode(Node):
     # --- in -----------------------------------------------------------------------------
     def _drain(self, now: float) -> None:
         """Feed the watchdog every F/T sample and command that came since the last tick."""
-        for msg, arrival in self._raw.take_timed():
-            self.watchdog.on_ft(wrench_values(msg), min(arrival, now))
-        for msg, arrival in self._compensated.take_timed():
-            self.watchdog.on_ft_compensated(wrench_values(msg), min(arrival, now))
-        for msg, arrival in self._cmds.take_timed():
-            self.watchdog.on_cmd(twist_values(msg), min(arrival, now))
+        for stream, feed in ((self._raw, self.watchdog.on_ft), (self._compensated, self.watchdog.on_ft_compensated),
+                             (self._cmds, self.watchdog.on_cmd)):
+            for data, arrival in stream.take_timed():
+                try:
+                    values = decode_stamped6(data)[3]
+                except ValueError:
+                    values = (float("nan"),) * 6  # bytes it cannot read: an invalid reading
+                feed(values, min(arrival, now))
 
     def _on_mouth(self, msg: MouthState) -> None:
         self.watchdog.on_mouth(msg.detected, time.monotonic())

@@ -16,7 +16,7 @@ scheduling do not enter the figures):
   the admittance stamps each /cmd_twist with the stamp of the F/T sample it answers (the
   compensator keeps the raw stamp), so its age at arrival is that latency (median of the window
   medians, largest window p99);
-* the oldest watchdog status the follower saw at a tick (its timeout is 80 ms);
+* the oldest watchdog status the follower saw at a tick (its timeout is 50 ms);
 * each node's CPU share [% of one core] and resident memory over the window, and this client's.
 
 Figures only; exit status 0 unless the graph fails.  The machine is shared: compare within a run.

@@ -57,7 +57,7 @@ POLL_DEPTH = 500  # messages a watched reader holds (a 500 Hz stream for a secon
 # the 500 Hz loops, the follower; the test client and pytest under the normal policy.  Without the
 # permission the nodes fall back to nice -5 (then the graph is not punctual on two cores).
 PRIORITY = {"fake_hardware": 45, "watchdog": 40, "admittance_controller": 35, "ft_compensator": 35,
-            "trajectory_follower": 30}
+            "trajectory_follower": 35}
 
 
 CLIENT_PRIORITY = 20  # the harness (test, benchmark): below every node, above the normal processes

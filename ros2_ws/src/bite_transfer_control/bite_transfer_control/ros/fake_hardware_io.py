@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAME, FORK_FRAME, FT_FRAME
 from bite_transfer_core.ros import messages
+from bite_transfer_core.ros.cdr import encode_stamped6
 from bite_transfer_core.ros.time import split_seconds
 from bite_transfer_msgs.msg import BiteEvent, FoodGeometry, MouthState
 from builtin_interfaces.msg import Time
@@ -75,13 +76,8 @@ class FakeHardwarePublishers:
 
     # --- Sink ---------------------------------------------------------------------------
     def ft(self, stamp: float, force, torque) -> None:
-        msg = WrenchStamped()
-        msg.header.stamp = stamp_msg(stamp)
-        msg.header.frame_id = FT_FRAME
-        w = msg.wrench
-        w.force.x, w.force.y, w.force.z = float(force[0]), float(force[1]), float(force[2])
-        w.torque.x, w.torque.y, w.torque.z = float(torque[0]), float(torque[1]), float(torque[2])
-        self.ft_pub.publish(msg)
+        sec, nsec = split_seconds(stamp)  # the WrenchStamped's bytes (core ros/cdr.py: 500 Hz)
+        self.ft_pub.publish(encode_stamped6(sec, nsec, FT_FRAME, (*map(float, force), *map(float, torque))))
 
     def state(self, stamp: float, world) -> None:
         st = stamp_msg(stamp)

@@ -21,14 +21,15 @@ from rclpy.qos import QoSProfile
 class PolledSubscription:
     """``topic`` of ``msg_type`` on a private node of ``context``'s, taken with ``take_all()``."""
 
-    def __init__(self, node, msg_type, topic: str, qos: QoSProfile, event_callbacks=None):
+    def __init__(self, node, msg_type, topic: str, qos: QoSProfile, event_callbacks=None, raw: bool = False):
+        """``raw``: take the serialized bytes (see ros/cdr.py) instead of message objects."""
         import rclpy
 
         self._node = rclpy.create_node(f"{node.get_name()}_poll_{topic.strip('/').replace('/', '_')}",
                                        namespace=node.get_namespace(), context=node.context,
                                        start_parameter_services=False, enable_rosout=False)
         kwargs = {"event_callbacks": event_callbacks} if event_callbacks is not None else {}
-        self._sub = self._node.create_subscription(msg_type, topic, lambda _m: None, qos, **kwargs)
+        self._sub = self._node.create_subscription(msg_type, topic, lambda _m: None, qos, raw=raw, **kwargs)
         self.msg_type = msg_type
 
     def take_all(self, limit: int = 1000) -> list:
