@@ -22,6 +22,7 @@ import pytest
 import rclpy
 from bite_transfer_control.ros import fault_matrix
 from bite_transfer_control.ros.control_graph import (
+    NODES,
     ControlGraph,
     GraphClient,
     node_argv,
@@ -176,16 +177,14 @@ def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
 
 def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(graph):
     g, client = graph
-    fresh_start(client)
-    client.set_hw(bite_dwell=10.0)
-    g.kill("admittance_controller")
-    g.kill("trajectory_follower")
+    # the graph afresh without the admittance, the follower's nominal going straight to the arm
     g.args["trajectory_follower"] = g.args["trajectory_follower"] + ["-r", "/cmd_twist_nominal:=/cmd_twist"]
-    g.restart("trajectory_follower")
+    g.restart_all([n for n in NODES if n != "admittance_controller"])
     client.watch_force()
     try:
-        client.wait_ready(30.0)
-        time.sleep(1.0)
+        client.wait_ready(60.0)
+        client.reset_watchdog()
+        client.set_hw(bite_dwell=10.0)
         plan, mouth = lip_push_plan(client)
         handle = client.send_bite(plan, mouth)
         res = result_of(client, handle, 30.0)
@@ -200,12 +199,9 @@ def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(g
         client.unwatch("/joint_states")
     finally:
         client.watch_force(False)
-        g.kill("trajectory_follower")
         g.args["trajectory_follower"] = g.args["trajectory_follower"][:-2]
-        g.restart("trajectory_follower")
-        g.restart("admittance_controller")
-        client.wait_ready(30.0)
-        time.sleep(1.0)
+        g.restart_all()
+        client.wait_ready(60.0)
         client.set_hw(bite_dwell=0.5)
 
 

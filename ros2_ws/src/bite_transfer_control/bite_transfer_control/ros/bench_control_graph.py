@@ -31,6 +31,8 @@ import sys
 import tempfile
 import time
 
+from bite_transfer_control.rates import SLOW_RATE
+
 
 def _figures(reports: list[dict], key: str) -> list[float]:
     return [float(r[key]) for r in reports if key in r]
@@ -56,8 +58,12 @@ def _line(label: str, reports: list[dict], prefix: str) -> str:
     p1 = _figures(reports, f"{prefix} rate p1 [Hz]")
     if not med:
         return f"  {label}: no report"
+    n = sum(_figures(reports, f"{prefix} intervals"))
+    slow = sum(_figures(reports, f"{prefix} intervals under {SLOW_RATE:g} Hz"))
     return (f"  {label}: median {statistics.median(med):.0f} Hz, 1st percentile {statistics.median(p1):.0f} Hz "
-            f"(worst window {min(p1):.0f} Hz; {len(med)} windows of 1 s)")
+            f"(median of {len(med)} windows of 1 s; worst window {min(p1):.0f} Hz); over all {n:.0f} intervals "
+            f"{100 * slow / max(n, 1):.2f} % slower than {SLOW_RATE:g} Hz (at most 1 %: the 1st percentile is "
+            f"{SLOW_RATE:g} Hz or more)")
 
 
 def main(argv: list[str] | None = None) -> int:

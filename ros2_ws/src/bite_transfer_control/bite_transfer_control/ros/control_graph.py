@@ -128,7 +128,17 @@ class ControlGraph:
         return t
 
     def restart(self, name: str) -> None:
+        """Start one node again in place.  Mind: after a SIGKILL, a node restarted in place may get
+        nothing over Fast DDS's shared memory for many seconds (its readers stayed empty for more
+        than 10 s in 1 of 4 restarts here; UDP-only recovers in 3-7 s at 10 % more CPU), so after a
+        kill use ``restart_all``."""
         self.start([name])
+
+    def restart_all(self, names: Sequence[str] = NODES) -> None:
+        """Stop every node and start ``names`` afresh (the calibration comes back from its file)."""
+        self.stop()
+        self.procs = {}
+        self.start(names)
 
     def stop(self) -> None:
         for p in self.procs.values():

@@ -148,10 +148,9 @@ def run_trial(row: Row, graph, client) -> Trial:
     others_alive = all(v for n, v in alive.items() if n != killed)
     if row.name in CLEAR:
         client.set_hw(**CLEAR[row.name])
-    if killed:
-        graph.restart(killed)
-        client.wait_ready(30.0)
-        time.sleep(1.0)
+    if killed:  # the whole graph afresh (ControlGraph.restart: a node restarted in place may hear nothing)
+        graph.restart_all()
+        client.wait_ready(60.0)
     return Trial(row.name, None if t_stop is None else t_stop - t_inject, status, others_alive, message)
 
 
