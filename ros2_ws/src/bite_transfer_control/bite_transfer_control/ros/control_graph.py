@@ -201,6 +201,7 @@ class GraphClient:
         self.reset_client = n.create_client(Trigger, "/watchdog/reset")
         self.sim_reset = n.create_client(Trigger, "/sim/reset")
         self.hw_params = n.create_client(SetParameters, "/fake_hardware/set_parameters")
+        self.progress = 0.0  # the running ExecuteBite goal's latest feedback
         self.node.create_timer(DRAIN_PERIOD, self._drain)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(n)
@@ -382,8 +383,14 @@ class GraphClient:
         return self.send_goal(goal)
 
     def send_goal(self, goal, accept: bool = True):
-        """Send an ExecuteBite goal (on the executor's thread); its handle."""
-        handle = self.wait(self.on_executor(lambda: self.execute.send_goal_async(goal)), 10.0)
+        """Send an ExecuteBite goal (on the executor's thread); its handle.  ``self.progress`` then
+        follows the goal's feedback (0 until the first)."""
+        self.progress = 0.0
+
+        def on_feedback(msg) -> None:
+            self.progress = msg.feedback.progress
+        handle = self.wait(self.on_executor(lambda: self.execute.send_goal_async(goal, feedback_callback=on_feedback)),
+                           10.0)
         if accept and not handle.accepted:
             raise RuntimeError("ExecuteBite goal rejected")
         return handle

@@ -5,7 +5,8 @@
 Starts the control graph (ros/control_graph.py: fake_hardware without camera, ft_compensator,
 admittance_controller, watchdog, trajectory_follower), calibrates the F/T sensor, then per row
 and repetition: resets the simulation and the watchdog, sends a bite (a straight 6 cm path
-toward the mouth at 0.05 m/s), injects the fault 0.4 s in, and measures the time from the
+toward the mouth at 0.05 m/s), injects the fault when the goal's feedback reports 30 % progress
+(about 0.4 s in), and measures the time from the
 injection to the moment the fake hardware was told to stop (its /sim/arm_stopped event, on its
 own clock: the first zero twist it received after the motion, or its command timeout running
 out; for the killed follower the admittance's one explicit zero 50 ms after the last nominal or
@@ -30,7 +31,7 @@ from std_srvs.srv import Trigger
 
 BOUND = 0.100            # [s] every row must stop the arm within this
 HARDWARE_BOUND = 0.150   # [s] ... except the killed follower: the fake hardware's command timeout
-INJECT_AFTER = 0.4       # [s] into the bite
+INJECT_AT = 0.3          # progress of the bite (its feedback) at which the fault comes
 
 
 @dataclass
@@ -128,7 +129,9 @@ def run_trial(row: Row, graph, client) -> Trial:
     plan, mouth = client.straight_plan()
     handle = client.send_bite(plan, mouth)
     result_future = client.result_future(handle)
-    time.sleep(INJECT_AFTER)
+    deadline = time.monotonic() + 5.0  # the fault when the follower says the bite is under way
+    while client.progress < INJECT_AT and not result_future.done() and time.monotonic() < deadline:
+        time.sleep(0.005)
     if result_future.done():
         return Trial(row.name, None, status_name(result_future.result().result.status), all(graph.alive().values()),
                      "the bite ended before the fault: " + result_future.result().result.message)
