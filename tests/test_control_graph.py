@@ -154,6 +154,7 @@ def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
     fresh_start(client)
     client.set_hw(bite_dwell=10.0)
     client.watch_force()
+    client.watch("/cmd_twist")
     try:
         plan, mouth = lip_push_plan(client)
         t0 = time.monotonic()
@@ -172,6 +173,7 @@ def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
         assert client.since("/cmd_twist", t0)
     finally:
         client.watch_force(False)
+        client.unwatch("/cmd_twist")
         client.set_hw(bite_dwell=0.5)
 
 
@@ -208,7 +210,7 @@ def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(g
 @pytest.mark.parametrize("row", fault_matrix.ROWS, ids=[r.name for r in fault_matrix.ROWS])
 def test_the_fault_matrix_stops_the_arm(graph, row):
     g, client = graph
-    trial = fault_matrix.run_trial(row, g, client)
+    trial = fault_matrix.trial(row, g, client)  # (once more if the harness heard of the goal too late)
     assert trial.latency is not None and trial.latency <= row.bound, trial
     assert trial.status in row.expected, trial
     assert trial.alive, trial

@@ -60,7 +60,11 @@ PRIORITY = {"fake_hardware": 45, "watchdog": 40, "admittance_controller": 35, "f
             "trajectory_follower": 35}
 
 
-CLIENT_PRIORITY = 20  # the harness (test, benchmark): below every node, above the normal processes
+# The harness (test, benchmark) is the measuring instrument: above the graph, so that it sends its
+# faults and hears the answers when it means to (under it, at 20, a goal's acceptance reached it
+# 1.4 s late now and then, and a cancel went out 150 ms late); it takes little CPU (no 500 Hz
+# stream unless a test watches one).
+CLIENT_PRIORITY = 50
 
 
 def realtime_client() -> str:
@@ -191,10 +195,10 @@ class GraphClient:
         n = self.node
         self.lock = threading.Lock()
         self.logs: dict[str, list] = {k: [] for k in TOPICS}
-        # only /cmd_twist is always recorded; the others while watched (watch/unwatch, and latest()
-        # subscribes for a moment): on 2 cores every Python subscriber takes CPU from the graph
+        # only the fake hardware's events are always recorded; the others while watched (watch/unwatch,
+        # and latest() subscribes for a moment): on 2 cores every Python subscriber takes CPU from the graph
         self._subs: dict[str, object] = {}
-        self.watch("/cmd_twist", "/sim/arm_stopped", "/sim/faults_set")
+        self.watch("/sim/arm_stopped", "/sim/faults_set")  # (the events; the 500 Hz streams only when asked)
         self.execute = ActionClient(n, ExecuteBite, "/execute_bite")
         self.calibrate = ActionClient(n, CalibrateFT, "/calibrate_ft")
         self.estop_client = n.create_client(Trigger, "/watchdog/estop")

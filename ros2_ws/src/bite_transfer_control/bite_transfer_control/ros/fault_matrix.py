@@ -31,6 +31,8 @@ from std_srvs.srv import Trigger
 
 BOUND = 0.100            # [s] every row must stop the arm within this
 HARDWARE_BOUND = 0.150   # [s] ... except the killed follower: the fake hardware's command timeout
+PATH_LENGTH = 0.10       # [m] of the bite: 2 s at 0.05 m/s
+EARLY = "the bite ended before the fault"
 INJECT_AT = 0.3          # progress of the bite (its feedback) at which the fault comes
 
 
@@ -70,6 +72,7 @@ class Trial:
     status: str
     alive: bool
     message: str = ""
+    reruns: int = 0  # the bite ended before the fault came (a late harness), so it ran again
 
 
 @dataclass
@@ -122,19 +125,35 @@ def inject(row: str, graph, client, handle) -> float:
     raise ValueError(f"unknown row {row}")
 
 
+def trial(row: Row, graph, client) -> Trial:
+    """``run_trial``, once more when the bite ended before the fault: the harness runs below the
+    real-time graph and now and then hears of the goal late (its acceptance came 1.4 s after
+    sending once), which says nothing of the stop; the reruns are counted and reported."""
+    first = run_trial(row, graph, client)
+    if not first.message.startswith(EARLY):
+        return first
+    again = run_trial(row, graph, client)
+    again.reruns = 1
+    return again
+
+
 def run_trial(row: Row, graph, client) -> Trial:
     client.trigger(client.sim_reset)
     time.sleep(0.3)
     client.reset_watchdog()
-    plan, mouth = client.straight_plan()
+    plan, mouth = client.straight_plan(length=PATH_LENGTH)
+    t_send = time.monotonic()
     handle = client.send_bite(plan, mouth)
+    t_accepted = time.monotonic()
     result_future = client.result_future(handle)
     deadline = time.monotonic() + 5.0  # the fault when the follower says the bite is under way
     while client.progress < INJECT_AT and not result_future.done() and time.monotonic() < deadline:
         time.sleep(0.005)
     if result_future.done():
         return Trial(row.name, None, status_name(result_future.result().result.status), all(graph.alive().values()),
-                     "the bite ended before the fault: " + result_future.result().result.message)
+                     f"{EARLY}: {result_future.result().result.message} (accepted "
+                     f"{t_accepted - t_send:.2f} s after sending, ended {time.monotonic() - t_accepted:.2f} s "
+                     f"later; last feedback progress {client.progress:.2f})")
     t_inject = inject(row.name, graph, client, handle)
     time.sleep(0.5)
     stop = client.first_stop(t_inject)
@@ -180,11 +199,11 @@ def run(reps: int, rows=ROWS, log_dir: str | None = None, progress=print) -> lis
             raise RuntimeError(f"the F/T calibration failed: {cal.message}")
         for rep in range(reps):
             for row, res in zip(rows, results):
-                trial = run_trial(row, graph, client)
-                res.trials.append(trial)
-                lat = "none" if trial.latency is None else f"{trial.latency * 1e3:.0f} ms"
-                progress(f"fault_matrix: rep {rep + 1}/{reps} {row.name}: stop after {lat}, {trial.status or '-'}, "
-                         f"nodes alive {trial.alive} {trial.message}")
+                t = trial(row, graph, client)
+                res.trials.append(t)
+                lat = "none" if t.latency is None else f"{t.latency * 1e3:.0f} ms"
+                progress(f"fault_matrix: rep {rep + 1}/{reps} {row.name}: stop after {lat}, {t.status or '-'}, "
+                         f"nodes alive {t.alive} {t.message}{' (rerun)' if t.reruns else ''}")
     finally:
         client.close()
         graph.stop()
@@ -194,8 +213,9 @@ def run(reps: int, rows=ROWS, log_dir: str | None = None, progress=print) -> lis
 
 
 def table(results: list[RowResult]) -> str:
-    lines = ["| fault | stop latency median [ms] | max [ms] | bound [ms] | final status | nodes alive | n | ok |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| fault | stop latency median [ms] | max [ms] | bound [ms] | final status | nodes alive | n | reruns "
+             "| ok |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lat = r.latencies
         med = f"{statistics.median(lat) * 1e3:.0f}" if lat else "-"
@@ -203,6 +223,7 @@ def table(results: list[RowResult]) -> str:
         statuses = ", ".join(sorted({t.status or "(no result: server killed)" for t in r.trials}))
         alive = all(t.alive for t in r.trials)
         lines.append(f"| {r.what} | {med} | {mx} | {r.bound * 1e3:.0f} | {statuses} | {alive} | {len(r.trials)} | "
+                     f"{sum(t.reruns for t in r.trials)} | "
                      f"{'yes' if r.ok else 'NO'} |")
     return "\n".join(lines)
 
