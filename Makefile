@@ -62,9 +62,9 @@ lint: setup
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
-	$(ENV) && python -m pytest -m "not control_graph" $(PYTEST_DIRS)
+	$(ENV) && python -m pytest $(PYTEST_DIRS)
 
-# The control graph's system tests (issue 11; spurious watchdog stops on 2 cores: see the control README).
+# The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 90 s).
 test-control-graph: setup
 	$(ENV) && python -m pytest -m control_graph $(ROOT)/tests/test_control_graph.py
 
@@ -72,7 +72,7 @@ test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
 	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
-	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not control_graph" $(PYTEST_DIRS)
+	@echo "== pytest ==" && $(ENV) && python -m pytest $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)

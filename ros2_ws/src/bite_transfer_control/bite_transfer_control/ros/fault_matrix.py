@@ -228,6 +228,29 @@ def table(results: list[RowResult]) -> str:
     return "\n".join(lines)
 
 
+def plot(results: list[RowResult], path: str, title: str) -> None:
+    """A PNG: per row, every trial's stop latency (dots), the median (bar) and the bound (line)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 0.45 * len(results) + 1.4))
+    for i, r in enumerate(results):
+        lat = [x * 1e3 for x in r.latencies]
+        if lat:
+            ax.barh(i, statistics.median(lat), color="tab:green" if r.ok else "tab:red", alpha=0.5, height=0.6)
+            ax.plot(lat, [i] * len(lat), "k.", ms=5)
+        ax.plot([r.bound * 1e3] * 2, [i - 0.35, i + 0.35], color="tab:red", lw=2)
+    ax.set_yticks(range(len(results)), [r.what for r in results], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("fault to the stop the fake hardware got [ms]; red: the bound")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--reps", type=int, default=5)
@@ -248,6 +271,8 @@ def main(argv: list[str] | None = None) -> int:
                     "Latency: from the injected fault to the first zero twist the fake hardware received on "
                     "/cmd_twist after the motion, or its command timeout (/sim/arm_stopped, on the hardware's "
                     "clock).\n\n" + text + "\n")
+        plot(results, os.path.join(args.out, "fault_matrix.png"),
+             f"fault matrix, {args.reps} repetitions per row, {os.cpu_count()} cores (bars: median; dots: trials)")
         with open(os.path.join(args.out, "fault_matrix.json"), "w") as f:
             json.dump([{**asdict(r), "ok": r.ok} for r in results], f, indent=2)
     return 0 if all(r.ok for r in results) else 1
