@@ -13,6 +13,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @contextmanager
+def _normal_policy() -> None:
+    """In the child before exec: the normal policy, whatever this test process runs under (the
+    control graph's tests run the harness under SCHED_FIFO; a planner started from there must
+    not inherit it, or its seconds of planning take a core from the real-time graph)."""
+    if os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def process(argv: list[str], env: dict | None = None, startup: float = 0.0):
     """Run ``argv`` in its own process group; on exit, SIGINT, then SIGKILL the group.
 
@@ -23,7 +31,7 @@ def process(argv: list[str], env: dict | None = None, startup: float = 0.0):
     full_env.update(env or {})
     full_env["PYTHONUNBUFFERED"] = "1"
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=full_env, start_new_session=True)
+                            env=full_env, start_new_session=True, preexec_fn=_normal_policy)
     try:
         if startup:
             time.sleep(startup)

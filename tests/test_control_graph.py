@@ -63,7 +63,7 @@ def graph(tmp_path_factory):
         client.close()
         g.stop()
         rclpy.try_shutdown()
-        set_normal()
+        set_normal(all_threads=True)  # (DDS's threads outlive the shutdown)
 
 
 def result_of(client, handle, timeout=60.0):

@@ -1,4 +1,4 @@
-"""The fake hardware's camera (sim/camera.py, sim/face.py, sim/render.py): plain pytest, no rclpy.
+"""The fake hardware's camera (sim/camera.py, sim/face.py, sim/scene_render.py, sim/render.py): plain pytest, no rclpy.
 
 The images are real TinyRenderer renders; the face is found by a real landmark model
 (mediapipe 0.10.14's FaceMesh); the render process is a real spawned child.

@@ -35,13 +35,22 @@ def set_fifo(priority: int) -> str:
         return "the normal policy (no permission for SCHED_FIFO or a negative nice)"
 
 
-def set_normal() -> None:
-    """Back to the normal policy (a child that must not preempt the control loop, e.g. a renderer)."""
-    try:
-        if os.sched_getscheduler(0) != os.SCHED_OTHER:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except OSError:
-        pass
+def set_normal(all_threads: bool = False) -> None:
+    """Back to the normal policy: this thread (a child that must not preempt the control loop,
+    e.g. a renderer), or every thread of the process (``all_threads``: the threads DDS started
+    under SCHED_FIFO outlive rclpy's shutdown, until the context is collected)."""
+    tids = [0]
+    if all_threads:
+        try:
+            tids = [int(t) for t in os.listdir(f"/proc/{os.getpid()}/task")]
+        except OSError:
+            pass
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:  # a thread that just ended
+            pass
 
 
 def policy() -> str:

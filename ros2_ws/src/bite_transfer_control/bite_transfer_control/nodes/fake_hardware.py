@@ -12,7 +12,7 @@ dropped commands, overruns, contacts), and /clock under use_sim_time.  Services:
 fake_hardware_params.SCHEMA; the fault_* ones inject faults at run time.
 
 The physics runs in its own thread (sim/loop.py owns the PyBullet client), the camera renders
-in a child process (sim/render.py) fed by its own thread (sim/camera_thread.py); this node
+in a child process (ros/camera_publisher.py: sim/scene_render.py renders); this node
 only converts messages and parameters.
 """
 

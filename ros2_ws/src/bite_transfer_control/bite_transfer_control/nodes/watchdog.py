@@ -36,6 +36,7 @@ from bite_transfer_msgs.msg import MouthState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -43,6 +44,7 @@ from std_srvs.srv import Trigger
 from bite_transfer_control import watchdog_params as wp
 from bite_transfer_control.watchdog import FAULT, OK, WARN, Watchdog, WatchdogStatus
 
+MOUTH_DEADLINE = 0.5  # [s] requested of /mouth_state (>= what its publishers offer)
 FT_DEADLINE = 0.05  # [s] requested of the F/T streams (>= the 10 ms their publishers offer)
 STALL_PERIODS = 2.5  # a tick later than this many periods after the previous one: this process stalled
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, FAULT: DiagnosticStatus.ERROR}
@@ -84,7 +86,10 @@ class WatchdogNode(Node):
         self._compensated = PolledSubscription(self, WrenchStamped, "/ft_sensor/compensated",
                                                best_effort(POLL_DEPTH, FT_DEADLINE), raw=True)
         self._cmds = PolledSubscription(self, TwistStamped, "/cmd_twist", best_effort(POLL_DEPTH), raw=True)
-        self.create_subscription(MouthState, "/mouth_state", self._on_mouth, best_effort(1))
+        # a deadline requested of the mouth (the trackers offer theirs: static_mouth 2 periods,
+        # the fake hardware 5); each miss is counted in the status ("mouth deadline missed")
+        self.create_subscription(MouthState, "/mouth_state", self._on_mouth, best_effort(1, MOUTH_DEADLINE),
+                                 event_callbacks=SubscriptionEventCallbacks(deadline=self._on_mouth_deadline))
         self.create_subscription(Bool, "/transfer_active", self._on_transfer, LATCHED)
         self.create_service(Trigger, "/watchdog/estop", self._on_estop)
         self.create_service(Trigger, "/watchdog/reset", self._on_reset)
@@ -104,6 +109,9 @@ class WatchdogNode(Node):
                 except ValueError:
                     values = (float("nan"),) * 6  # bytes it cannot read: an invalid reading
                 feed(values, min(arrival, now))
+
+    def _on_mouth_deadline(self, event) -> None:
+        self._missed["mouth deadline missed"] = event.total_count
 
     def _on_mouth(self, msg: MouthState) -> None:
         self.watchdog.on_mouth(msg.detected, time.monotonic())

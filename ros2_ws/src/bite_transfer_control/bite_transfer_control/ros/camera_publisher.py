@@ -7,7 +7,7 @@ max_blocking_time); in the physics process either stalls the 1 kHz loop (measure
 lags, overruns).  So the physics thread only sends a snapshot down a pipe
 (:meth:`CameraProcess.offer`, never blocking: a frame is skipped while the previous one is
 still being rendered), and the child (:func:`camera_main`, a node named
-``fake_hardware_camera``) renders it (``sim.render.SceneRenderer``) and publishes
+``fake_hardware_camera``) renders it (``sim.scene_render.SceneRenderer``) and publishes
 /camera/color/image_raw (rgb8), /camera/depth/image_raw (32FC1 [m], registered: the same
 camera) and /camera/camera_info with the physics' stamp.  The child is started with the
 "spawn" method (never fork an rclpy process), ignores Ctrl-C (the parent ends it by closing
@@ -63,7 +63,7 @@ def camera_main(conn, camera) -> None:
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import CameraInfo, Image
 
-    from bite_transfer_control.sim.render import SceneRenderer
+    from bite_transfer_control.sim.scene_render import SceneRenderer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(CAMERA_NODE_NAME)

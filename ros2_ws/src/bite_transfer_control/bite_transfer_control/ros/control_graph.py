@@ -12,6 +12,7 @@ remapped to /mouth_state: the stand-in for the mouth tracker until perception ru
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -22,7 +23,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-from bite_transfer_core.realtime import set_fifo
+from bite_transfer_core.realtime import set_fifo, set_normal
 from bite_transfer_core.ros.polling import PolledSubscription
 from bite_transfer_core.ros.qos import best_effort
 from bite_transfer_core.ros.time import to_seconds
@@ -71,7 +72,11 @@ def realtime_client() -> str:
     """Call before rclpy.init(): this process's main thread, and the threads it starts from now
     on (DDS's, the executor's), under SCHED_FIFO ``CLIENT_PRIORITY``.  Under the normal policy
     the harness waited hundreds of ms for a core behind the real-time graph, so it injected its
-    faults and read its answers late.  ``set_normal()`` (core realtime.py) undoes it."""
+    faults and read its answers late.  ``set_normal(all_threads=True)`` (core realtime.py) undoes
+    it.  The heap built so far is frozen first: a full collection of a big test process, at this
+    priority, would take a core from the graph for tens of ms."""
+    gc.collect()
+    gc.freeze()
     return set_fifo(CLIENT_PRIORITY)
 
 
@@ -109,7 +114,8 @@ class ControlGraph:
         os.makedirs(self.log_dir, exist_ok=True)
         for name in names:
             log = open(os.path.join(self.log_dir, f"{name}.log"), "a")
-            boost = _realtime(name) if self.realtime and name in PRIORITY else None
+            # (a node under the normal policy must not inherit a real-time harness's)
+            boost = _realtime(name) if self.realtime and name in PRIORITY else set_normal
             self.procs[name] = subprocess.Popen(node_argv(name, *self.args[name]), stdout=log, stderr=subprocess.STDOUT,
                                                 start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
                                                 preexec_fn=boost)

@@ -63,7 +63,8 @@ class FakeHardwarePublishers:
         self.ft_pub = node.create_publisher(WrenchStamped, "/ft_sensor/raw", sensor_qos(10, 5 * ft_period))
         self.joint_pub = node.create_publisher(JointState, "/joint_states", sensor_qos())
         self.pose_pub = node.create_publisher(PoseStamped, "/ee_pose", sensor_qos())
-        self.mouth_pub = node.create_publisher(MouthState, "/sim/mouth_state", sensor_qos(2))
+        mouth_period = 1.0 / config.rates.mouth if config.rates.mouth > 0 else 1.0
+        self.mouth_pub = node.create_publisher(MouthState, "/sim/mouth_state", sensor_qos(2, 5 * mouth_period))
         self.food_pub = node.create_publisher(FoodGeometry, "/sim/food_geometry", LATCHED)
         self.bite_pub = node.create_publisher(BiteEvent, "/sim/bite", EVENTS)
         self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10)) \
