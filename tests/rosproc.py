@@ -12,7 +12,6 @@ from contextlib import contextmanager
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-@contextmanager
 def _normal_policy() -> None:
     """In the child before exec: the normal policy, whatever this test process runs under (the
     control graph's tests run the harness under SCHED_FIFO; a planner started from there must
@@ -21,6 +20,7 @@ def _normal_policy() -> None:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
+@contextmanager
 def process(argv: list[str], env: dict | None = None, startup: float = 0.0):
     """Run ``argv`` in its own process group; on exit, SIGINT, then SIGKILL the group.
 
