@@ -12,12 +12,15 @@ from contextlib import contextmanager
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _normal_policy() -> None:
-    """In the child before exec: the normal policy, whatever this test process runs under (the
-    control graph's tests run the harness under SCHED_FIFO; a planner started from there must
-    not inherit it, or its seconds of planning take a core from the real-time graph)."""
-    if os.sched_getscheduler(0) != os.SCHED_OTHER:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+def _normal_policy(argv: list[str]) -> list[str]:
+    """``argv`` under the normal policy, whatever this test process runs under: the control
+    graph's tests run the harness under SCHED_FIFO, and a planner started from there must not
+    inherit it (its seconds of planning would take a core from the real-time graph).  Through
+    ``chrt`` rather than a preexec_fn, which makes subprocess fork the whole (big, real-time)
+    test process instead of using vfork."""
+    if os.sched_getscheduler(0) == os.SCHED_OTHER:
+        return list(argv)
+    return ["chrt", "--other", "0", *argv]
 
 
 @contextmanager
@@ -30,8 +33,8 @@ def process(argv: list[str], env: dict | None = None, startup: float = 0.0):
     full_env = dict(os.environ)
     full_env.update(env or {})
     full_env["PYTHONUNBUFFERED"] = "1"
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=full_env, start_new_session=True, preexec_fn=_normal_policy)
+    proc = subprocess.Popen(_normal_policy(argv), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=full_env, start_new_session=True)
     try:
         if startup:
             time.sleep(startup)

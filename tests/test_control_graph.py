@@ -193,7 +193,7 @@ def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(g
         assert res.status in (ExecuteBite.Result.ABORTED_WATCHDOG, ExecuteBite.Result.ABORTED_FORCE), res.message
         forces = [math.hypot(w.wrench.force.x, w.wrench.force.y, w.wrench.force.z)
                   for _, w in client.since("/ft_sensor/compensated", time.monotonic() - 3.0)]
-        assert max(forces) > 3.0  # the hard limit was passed
+        assert max(forces) > 3.0, res.message  # the hard limit was passed
         client.watch("/joint_states")
         t_end = time.monotonic()
         time.sleep(0.3)

@@ -274,7 +274,8 @@ class TrajectoryFollowerNode(Node):
                   "largest watchdog status age [ms]": round(age * 1e3, 1),
                   # the inputs' ages now (a node just started: what it has matched yet)
                   "ee_pose age [ms]": round((now - (self._fork[1] if self._fork else -math.inf)) * 1e3, 1),
-                  "watchdog status age [ms]": round((now - self._watchdog[1]) * 1e3, 1)}
+                  "watchdog status age [ms]": round((now - self._watchdog[1]) * 1e3, 1),
+                  "force age [ms]": round((now - self._force[1]) * 1e3, 1)}
         self.diag_pub.publish(diagnostics_msg(tp.NODE_NAME, self.get_clock().now().to_msg(), values))
 
 

@@ -212,6 +212,7 @@ class GraphClient:
         self.sim_reset = n.create_client(Trigger, "/sim/reset")
         self.hw_params = n.create_client(SetParameters, "/fake_hardware/set_parameters")
         self.progress = 0.0  # the running ExecuteBite goal's latest feedback
+        self.calibrated = False  # a calibration succeeded (saved: the compensator publishes after a restart)
         self.node.create_timer(DRAIN_PERIOD, self._drain)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(n)
@@ -329,8 +330,9 @@ class GraphClient:
         return answered
 
     def wait_ready(self, timeout: float = 60.0) -> None:
-        """Every server up, the watchdog publishing, and the follower receiving the pose and the
-        watchdog (a node just (re)started matches its readers in 1-3 s here; its /diagnostics say)."""
+        """Every server up, the watchdog publishing, and the follower receiving the pose, the
+        watchdog and (once calibrated) the compensated force (a node just (re)started matches its
+        readers in 1-3 s here; its /diagnostics say)."""
         deadline = time.monotonic() + timeout
         for client in (self.execute, self.calibrate):
             if not client.wait_for_server(timeout_sec=max(0.1, deadline - time.monotonic())):
@@ -345,11 +347,14 @@ class GraphClient:
                 for _, m in self.since("/diagnostics", t0):
                     for st in m.status:
                         v = {kv.key: kv.value for kv in st.values}
-                        ages = (v.get(k, "inf") for k in ("ee_pose age [ms]", "watchdog status age [ms]"))
+                        keys = ("ee_pose age [ms]", "watchdog status age [ms]") + \
+                            (("force age [ms]",) if self.calibrated else ())
+                        ages = (v.get(k, "inf") for k in keys)
                         if st.name == "trajectory_follower" and all(float(a) < 200.0 for a in ages):
                             return
                 time.sleep(0.05)
-            raise TimeoutError("the trajectory_follower does not receive /ee_pose and /watchdog/status")
+            raise TimeoutError("the trajectory_follower does not receive /ee_pose, /watchdog/status"
+                               + (" and /ft_sensor/compensated" if self.calibrated else ""))
         finally:
             if not watched:
                 self.unwatch("/diagnostics")
@@ -371,7 +376,9 @@ class GraphClient:
         handle = self.wait(self.on_executor(lambda: self.calibrate.send_goal_async(goal)), 10.0)
         if not handle.accepted:
             raise RuntimeError("CalibrateFT goal rejected")
-        return self.wait(self.result_future(handle), timeout).result
+        result = self.wait(self.result_future(handle), timeout).result
+        self.calibrated = self.calibrated or result.status == CalibrateFT.Result.SUCCEEDED
+        return result
 
     def straight_plan(self, length: float = 0.06, n: int = 10) -> tuple[BitePlan, MouthState]:
         """A plan from the fork's pose now straight toward the mouth (along the mouth's -z),
