@@ -118,6 +118,9 @@ def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
     plan_mouth = pose_of(req.mouth.pose)
     goal_rel = invert_transform(plan_mouth) @ pose_of(res.plan.fork_poses[-1])
     client.set_hw(head_motion_amplitude=[0.0, 0.01, 0.005], head_motion_period=12.0)
+    # the planner's start (imports, PyBullet) once left a 52-54 ms gap in the F/T stream at the
+    # watchdog, which latched FT_STALE before the bite: this test is about the bite, so a fresh start
+    client.reset_watchdog()
     try:
         handle = client.send_bite(res.plan, req.mouth)
         out = result_of(client, handle, 90.0)

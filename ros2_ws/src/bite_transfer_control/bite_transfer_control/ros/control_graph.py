@@ -61,11 +61,12 @@ PRIORITY = {"fake_hardware": 45, "watchdog": 40, "admittance_controller": 35, "f
             "trajectory_follower": 35}
 
 
-# The harness (test, benchmark) is the measuring instrument: above the graph, so that it sends its
-# faults and hears the answers when it means to (under it, at 20, a goal's acceptance reached it
-# 1.4 s late now and then, and a cancel went out 150 ms late); it takes little CPU (no 500 Hz
-# stream unless a test watches one).
-CLIENT_PRIORITY = 50
+# The harness (test, benchmark): just below the graph's nodes, above every normal process.  Above
+# the graph (50) its own work (a BitePlan to convert, a planner to start) took a core from the
+# watchdog for 70 ms; at 20, while it still recorded /cmd_twist, a goal's acceptance reached it
+# 1.4 s late now and then.  The fault matrix times the faults and stops on the fake hardware's
+# clock (/sim/faults_set, /sim/arm_stopped) where it can.
+CLIENT_PRIORITY = 30
 
 
 def realtime_client() -> str:
