@@ -137,11 +137,10 @@ class AdmittanceController(Node):
         """A compensated sample's bytes (core ros/cdr.py: no message objects at 500 Hz)."""
         now = time.monotonic()
         self._force_arrival = now
-        try:
-            sec, nsec, frame_id, wrench = decode_stamped6(data)
-        except ValueError as exc:
-            self._warn("undecodable", f"/ft_sensor/compensated: {exc}")
+        decoded = self._decode(data, "/ft_sensor/compensated")
+        if decoded is None:
             return
+        sec, nsec, frame_id, wrench = decoded
         stamp = sec + nsec * 1e-9
         dt = None if self._last_stamp is None else stamp - self._last_stamp
         self._last_stamp = stamp
@@ -176,11 +175,10 @@ class AdmittanceController(Node):
     def _on_nominal(self, data: bytes) -> None:
         if self._mode == STOPPED:
             self._mode = None
-        try:
-            sec, nsec, frame_id, values = decode_stamped6(data)
-        except ValueError as exc:
-            self._warn("undecodable nominal", f"/cmd_twist_nominal: {exc}")
+        decoded = self._decode(data, "/cmd_twist_nominal")
+        if decoded is None:
             return
+        sec, nsec, frame_id, values = decoded
         twist = np.array(values)
         if frame_id != BASE_FRAME:
             self._warn("nominal frame", f"/cmd_twist_nominal in frame '{frame_id}', not "
@@ -224,6 +222,14 @@ class AdmittanceController(Node):
         except Exception:  # rclpy's RCLError once Ctrl-C has shut the context down under this callback
             if self.context.ok():
                 raise
+
+    def _decode(self, data: bytes, topic: str):
+        """(sec, nanosec, frame_id, six values) of a message's bytes; None (warned) when unreadable."""
+        try:
+            return decode_stamped6(data)
+        except ValueError as exc:
+            self._warn(f"undecodable {topic}", f"{topic}: {exc}")
+            return None
 
     def _warn(self, key: str, text: str) -> None:
         now = time.monotonic()

@@ -29,7 +29,7 @@ from bite_transfer_core.frames import BASE_FRAME
 from bite_transfer_core.ros import parameters as ros_params
 from bite_transfer_core.ros.cdr import decode_stamped6, encode_stamped6
 from bite_transfer_core.ros.main import events_executor, run_node
-from bite_transfer_core.ros.qos import command
+from bite_transfer_core.ros.qos import LATCHED, best_effort, command
 from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import quat_to_matrix
 from bite_transfer_msgs.action import CalibrateFT
@@ -42,7 +42,7 @@ from rclpy.task import Future
 from bite_transfer_control import calibration_store as store
 from bite_transfer_control import ft_compensator_params as fp
 from bite_transfer_control.calibration_sequence import CalibrationSequence, Outcome, Status, plan
-from bite_transfer_control.ros.fake_hardware_io import LATCHED, sensor_qos, stamp_msg
+from bite_transfer_control.ros.fake_hardware_io import stamp_msg
 from bite_transfer_control.tip_wrench import PoseHistory, tip_wrench
 
 START_POSE_AGE = 0.2  # [s] a calibration starts from an /ee_pose at most this old ...
@@ -95,11 +95,11 @@ class FTCompensator(Node):
         self.run: _Run | None = None
         self.busy = False
         self.comp_pub = self.create_publisher(WrenchStamped, "/ft_sensor/compensated",
-                                              sensor_qos(10, COMPENSATED_DEADLINE))
+                                              best_effort(10, COMPENSATED_DEADLINE))
         self.status_pub = self.create_publisher(DiagnosticArray, "/ft_compensator/status", LATCHED)
         self.twist_pub = self.create_publisher(TwistStamped, "/cmd_twist", command())
-        self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, sensor_qos(10), raw=True)
-        self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, sensor_qos(10))
+        self.create_subscription(WrenchStamped, "/ft_sensor/raw", self._on_raw, best_effort(10), raw=True)
+        self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, best_effort(10))
         self.action = ActionServer(self, CalibrateFT, "/calibrate_ft", execute_callback=self._execute,
                                    goal_callback=self._on_goal, cancel_callback=self._on_cancel)
         self.command_timer = self.create_timer(1.0 / cfg.command_rate, self._on_command_tick)

@@ -15,13 +15,13 @@ from __future__ import annotations
 from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAME, FORK_FRAME, FT_FRAME
 from bite_transfer_core.ros import messages
 from bite_transfer_core.ros.cdr import encode_stamped6
+from bite_transfer_core.ros.qos import LATCHED, best_effort
 from bite_transfer_core.ros.time import split_seconds
 from bite_transfer_msgs.msg import BiteEvent, FoodGeometry, MouthState
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -32,14 +32,6 @@ def stamp_msg(t: float) -> Time:
     return Time(sec=sec, nanosec=nsec)
 
 
-def sensor_qos(depth: int = 5, deadline: float | None = None) -> QoSProfile:
-    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-    if deadline is not None:
-        qos.deadline = Duration(seconds=deadline)
-    return qos
-
-
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
 def food_msg(world, stamp: float) -> FoodGeometry:
     """The food on the fork now (ground truth; all eaten: no mesh, volume 0)."""
@@ -60,11 +52,11 @@ class FakeHardwarePublishers:
         self.node = node
         self.config = config
         ft_period = 1.0 / config.rates.ft
-        self.ft_pub = node.create_publisher(WrenchStamped, "/ft_sensor/raw", sensor_qos(10, 5 * ft_period))
-        self.joint_pub = node.create_publisher(JointState, "/joint_states", sensor_qos())
-        self.pose_pub = node.create_publisher(PoseStamped, "/ee_pose", sensor_qos())
+        self.ft_pub = node.create_publisher(WrenchStamped, "/ft_sensor/raw", best_effort(10, 5 * ft_period))
+        self.joint_pub = node.create_publisher(JointState, "/joint_states", best_effort(5))
+        self.pose_pub = node.create_publisher(PoseStamped, "/ee_pose", best_effort(5))
         mouth_period = 1.0 / config.rates.mouth if config.rates.mouth > 0 else 1.0
-        self.mouth_pub = node.create_publisher(MouthState, "/sim/mouth_state", sensor_qos(2, 5 * mouth_period))
+        self.mouth_pub = node.create_publisher(MouthState, "/sim/mouth_state", best_effort(2, 5 * mouth_period))
         self.food_pub = node.create_publisher(FoodGeometry, "/sim/food_geometry", LATCHED)
         self.bite_pub = node.create_publisher(BiteEvent, "/sim/bite", EVENTS)
         self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10)) \
