@@ -338,6 +338,10 @@ class GraphClient:
         for client in (self.execute, self.calibrate):
             if not client.wait_for_server(timeout_sec=max(0.1, deadline - time.monotonic())):
                 raise TimeoutError(f"{client._action_name} not available")
+        # wait_for_server sees the server's readers; its answers need the server's writers to
+        # have matched this client's readers too (a first CalibrateFT goal of a fresh graph once
+        # got no answer within 10 s in a full `make test`): give discovery that time
+        time.sleep(1.0)
         self.latest("/watchdog/status", max(0.1, deadline - time.monotonic()))
         self.latest("/ee_pose", max(0.1, deadline - time.monotonic()))
         watched = "/diagnostics" in self._subs
