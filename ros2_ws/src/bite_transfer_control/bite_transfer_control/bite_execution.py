@@ -99,9 +99,15 @@ def check_plan(T_base_fork_plan, T_base_mouth_plan, T_base_fork_now, limits: Exe
 
 
 class BiteExecution:
-    """Follow ``T_mouth_fork`` (L, 4, 4), then retract ``retract_distance`` [m] (0: none)."""
+    """Follow ``T_mouth_fork`` (L, 4, 4), then retract ``retract_distance`` [m] (0: none).
+    ``base_frame``: the path is fixed in base (the caller ticks with T_base_mouth = identity and no
+    mouth checks apply: a move away from the person, e.g. a perception view); no retract then."""
 
-    def __init__(self, T_mouth_fork, params: FollowerParams, limits: ExecutionLimits, retract_distance: float = 0.0):
+    def __init__(self, T_mouth_fork, params: FollowerParams, limits: ExecutionLimits, retract_distance: float = 0.0,
+                 base_frame: bool = False):
+        if base_frame and retract_distance != 0.0:
+            raise ValueError("retract_distance: must be 0 for a path fixed in base (no mouth axis)")
+        self.base_frame = bool(base_frame)
         if not (math.isfinite(retract_distance) and 0.0 <= retract_distance <= 0.3):
             raise ValueError(f"retract_distance: must be in [0, 0.3] m, got {retract_distance!r}")
         self.follower = TrajectoryFollower(T_mouth_fork, params) if len(T_mouth_fork) else None

@@ -109,3 +109,29 @@ def test_retract_only():
     fork, ticks = run(execution, plan[-1].copy())
     assert ticks[-1].outcome == Outcome.SUCCEEDED
     assert (invert_transform(M) @ fork)[2, 3] == pytest.approx(-0.01 + 0.03, abs=0.003)
+
+
+def test_a_path_fixed_in_base_turns_the_fork_in_place():
+    """base_frame: a perception view (the fork turned 60 deg about its own axis at the same tips),
+    followed with T_base_mouth = identity; a retract is refused (no mouth axis)."""
+    from bite_transfer_core.transforms import axis_angle_to_matrix
+
+    start = straight_plan()[0]
+    end = start.copy()
+    end[:3, :3] = start[:3, :3] @ axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), math.radians(60.0))
+    plan = np.array([start, end])
+    execution = BiteExecution(check_plan(plan, np.eye(4), start, ExecutionLimits()), FollowerParams(),
+                              ExecutionLimits(), base_frame=True)
+    fork = start.copy()
+    for _ in range(20000):
+        tick = execution.tick(fork, np.eye(4), DT, mouth_lost_for=0.0, watchdog_fault=False, watchdog_age=0.005,
+                              force=0.1, force_age=0.002)
+        if tick.outcome is not None:
+            break
+        fork = integrate_twist(fork, tick.twist, DT)
+    assert tick.outcome == Outcome.SUCCEEDED
+    assert np.linalg.norm(fork[:3, 3] - start[:3, 3]) < 0.003
+    assert np.degrees(np.arccos(np.clip((np.trace(end[:3, :3].T @ fork[:3, :3]) - 1) / 2, -1, 1))) < 2.0
+    with pytest.raises(ValueError, match="retract_distance: must be 0"):
+        BiteExecution(check_plan(plan, np.eye(4), start, ExecutionLimits()), FollowerParams(), ExecutionLimits(),
+                      retract_distance=0.02, base_frame=True)

@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from bite_transfer_core.transforms import look_at as _look_at
+
 BASE_FRAME = "base"
 BASE_FRAMES = ("", BASE_FRAME, "panda_link0")  # frame ids accepted as the robot base ("" = base)
 FORK_FRAME = "fork_tip"
 FOOD_FRAME = "food"
 MOUTH_FRAME = "mouth"
 FT_FRAME = "ft_sensor"
+CAMERA_FRAME = "camera_color_optical_frame"  # the RGB-D camera's colour optical frame (+z forward, +y down)
 
 ARM_JOINT_NAMES = tuple(f"panda_joint{i}" for i in range(1, 8))
 """The Panda's arm joints, in the order of every joint vector (7,) [rad]."""
@@ -41,3 +44,11 @@ DEFAULT_T_BASE_MOUTH = np.array([
 # (0.50, 0, 0.62) m in base, fork +z ~50 deg below base +x, tines horizontal.  Found with ik()
 # over a grid of seeds and rounded.
 HOME_Q = np.array([0.0, -0.66, 0.0, -1.93, 0.0, 1.96, -0.785])
+
+# The default RGB-D camera's optical frame in base: a fixed camera on a post beside and behind the
+# robot, at the person's left, looking between the fork at home and the mouth (the fake hardware's
+# camera, and the perception nodes' default extrinsics; why there: bite_transfer_control sim/camera.py).
+DEFAULT_CAMERA_POSITION = (0.10, -0.36, 0.60)  # [m] in base
+DEFAULT_CAMERA_TARGET = (0.55, 0.0, 0.56)      # [m] in base
+DEFAULT_T_BASE_CAMERA = _look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET)
+DEFAULT_T_BASE_CAMERA.setflags(write=False)

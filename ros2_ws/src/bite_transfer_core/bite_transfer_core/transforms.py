@@ -334,3 +334,28 @@ class Pose:
             raise ValueError(f"{field_name}: missing key {exc}") from None
         except ValueError as exc:
             raise ValueError(f"{field_name}.{exc}") from None
+
+
+def look_at(position, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """T_base_camera (4, 4) of an optical frame at ``position`` (3,) [m] whose +z points at
+    ``target`` (3,) [m], with image "up" (-y) as close to ``up`` (3,) as possible (no roll).
+
+    Raises ValueError when position == target or the viewing direction is parallel to ``up``.
+    """
+    pos = np.asarray(position, dtype=float).reshape(3)
+    tgt = np.asarray(target, dtype=float).reshape(3)
+    up_v = np.asarray(up, dtype=float).reshape(3)
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(tgt)) and np.all(np.isfinite(up_v))):
+        raise ValueError("look_at: position, target and up must be finite")
+    z = tgt - pos
+    if np.linalg.norm(z) < 1e-9:
+        raise ValueError("look_at: position and target coincide")
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up_v)
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("look_at: the viewing direction is parallel to up; choose another up")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    t = np.eye(4)
+    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, y, z, pos
+    return t

@@ -149,14 +149,14 @@ class TrajectoryFollowerNode(Node):
                                          time.monotonic() - self._last_tick >= SUPERVISION_PERIOD):
             self._tick()
 
-    def _stale(self, now: float) -> bool:
+    def _stale(self, now: float, mouth_needed: bool = True) -> bool:
         """A stream older than its timeout, judged twice: rclpy runs the callbacks found ready in one
         wait as a batch, so after a long callback (or a stall) a tick can run before messages
         already waiting were taken.  The first stale verdict only skips the tick; the next tick
         (2-10 ms later, after a new wait took those messages) decides."""
         lim = self.limits
         stale = (now - self._watchdog[1] > lim.watchdog_timeout or now - self._force[1] > lim.force_timeout
-                 or now - self._mouth_seen > lim.mouth_timeout)
+                 or (mouth_needed and now - self._mouth_seen > lim.mouth_timeout))
         if stale and not self._stale_pending:
             self._stale_pending = True
             return True
@@ -173,7 +173,11 @@ class TrajectoryFollowerNode(Node):
         now = time.monotonic()
         if self._fork is None or now - self._fork[1] > tp_value(self, "pose_timeout"):
             raise ValueError("no fresh /ee_pose: the fork's pose is unknown")
-        if goal.mouth.width > 0:
+        if goal.base_frame:  # a move away from the person: the path is fixed in base, no mouth needed
+            if goal.retract_distance != 0.0:
+                raise ValueError("retract_distance: must be 0 with base_frame (there is no mouth axis)")
+            t_mouth = np.eye(4)
+        elif goal.mouth.width > 0:
             if goal.mouth.header.frame_id not in BASE_FRAMES:
                 raise ValueError(f"mouth.header.frame_id: '{goal.mouth.header.frame_id}' is not base")
             t_mouth = pose_matrices([goal.mouth.pose])[0]
@@ -196,7 +200,7 @@ class TrajectoryFollowerNode(Node):
                 raise ValueError("plan.fork_poses: no waypoints (and no retract_distance)")
             return BiteExecution(np.zeros((0, 4, 4)), params, self.limits, goal.retract_distance)
         t_mouth_fork = check_plan(poses, t_mouth, self._fork[0], self.limits)
-        return BiteExecution(t_mouth_fork, params, self.limits, goal.retract_distance)
+        return BiteExecution(t_mouth_fork, params, self.limits, goal.retract_distance, base_frame=goal.base_frame)
 
     async def _execute(self, goal_handle):
         result = ExecuteBite.Result()
@@ -211,7 +215,7 @@ class TrajectoryFollowerNode(Node):
         self._mouth_jump = 0.0
         self._active = (goal_handle, execution, done)
         self._last_tick = None
-        self.active_pub.publish(Bool(data=True))
+        self.active_pub.publish(Bool(data=not execution.base_frame))  # the watchdog watches the mouth in a transfer
         outcome, message = await done
         result.status, result.message = int(outcome), message
         result.final_distance = float(execution.final_distance)
@@ -231,18 +235,22 @@ class TrajectoryFollowerNode(Node):
         goal_handle, execution, done = self._active
         self._drain()
         now = time.monotonic()
-        if self._stale(now):
+        if self._stale(now, not execution.base_frame):
             return
         dt = 1.0 / self.rate if self._last_tick is None else min(max(now - self._last_tick, 1e-4), 0.05)
         self._last_tick = now
         self.loop_rate.tick("control")
         fork = self._fork[0] if self._fork is not None else None
         mouth = self._mouth[0] if self._mouth is not None else None
+        if execution.base_frame:
+            mouth, hidden, self._mouth_seen, self._mouth_jump = np.eye(4), False, now, 0.0
+        else:
+            hidden = self._mouth_hidden
         if fork is None or mouth is None:
             tick = execution._end(Outcome.MOUTH_LOST if mouth is None else Outcome.ABORTED_WATCHDOG,
                                   "no mouth" if mouth is None else "no fork pose")
         else:
-            lost_for = math.inf if self._mouth_hidden else now - self._mouth_seen
+            lost_for = math.inf if hidden else now - self._mouth_seen
             jump, self._mouth_jump = self._mouth_jump, 0.0
             self._max_watchdog_age = max(self._max_watchdog_age, now - self._watchdog[1])
             tick = execution.tick(fork, mouth, dt, mouth_lost_for=lost_for, mouth_jump=jump,

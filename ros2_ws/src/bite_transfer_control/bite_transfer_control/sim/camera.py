@@ -46,38 +46,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from bite_transfer_core.frames import (CAMERA_FRAME, DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET,
+                                   DEFAULT_T_BASE_CAMERA)
+from bite_transfer_core.transforms import look_at
 
-CAMERA_FRAME = "camera_color_optical_frame"
+__all__ = ["CAMERA_FRAME", "DEFAULT_CAMERA", "DEFAULT_CAMERA_POSITION", "DEFAULT_CAMERA_TARGET", "CameraModel",
+           "look_at"]
 
 # the OpenGL eye frame (-z forward, +y up) in the optical frame (+z forward, +y down)
 _T_OPTICAL_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 _MAX_PIXELS = 8192  # per side: far beyond any real colour stream
-
-
-def look_at(position, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """T_base_camera (4, 4) of an optical frame at ``position`` (3,) [m] whose +z points at
-    ``target`` (3,) [m], with image "up" (-y) as close to ``up`` (3,) as possible (no roll).
-
-    Raises ValueError when position == target or the viewing direction is parallel to ``up``.
-    """
-    pos = np.asarray(position, dtype=float).reshape(3)
-    tgt = np.asarray(target, dtype=float).reshape(3)
-    up_v = np.asarray(up, dtype=float).reshape(3)
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(tgt)) and np.all(np.isfinite(up_v))):
-        raise ValueError("look_at: position, target and up must be finite")
-    z = tgt - pos
-    if np.linalg.norm(z) < 1e-9:
-        raise ValueError("look_at: position and target coincide")
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up_v)
-    if np.linalg.norm(x) < 1e-9:
-        raise ValueError("look_at: the viewing direction is parallel to up; choose another up")
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    t = np.eye(4)
-    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, y, z, pos
-    return t
 
 
 @dataclass(frozen=True, eq=False)
@@ -244,9 +223,8 @@ DEFAULT_HEIGHT = 480         # [px]
 DEFAULT_FOCAL = 615.0        # [px] fx = fy (D435 colour at 640x480): a 55 x 43 deg field of view
 DEFAULT_NEAR = 0.05          # [m]
 DEFAULT_FAR = 3.0            # [m]
-DEFAULT_CAMERA_POSITION = (0.10, -0.36, 0.60)  # [m] in base: beside and behind the robot, at the person's left
-DEFAULT_CAMERA_TARGET = (0.55, 0.0, 0.56)      # [m] in base: between the fork at home and the mouth
-DEFAULT_T_BASE_CAMERA = look_at(DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET)
+# the pose (DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET, DEFAULT_T_BASE_CAMERA) lives in
+# bite_transfer_core.frames: the perception nodes' default extrinsics are the same numbers
 
 DEFAULT_CAMERA = CameraModel(
     width=DEFAULT_WIDTH, height=DEFAULT_HEIGHT, fx=DEFAULT_FOCAL, fy=DEFAULT_FOCAL,
