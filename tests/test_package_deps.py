@@ -36,6 +36,8 @@ ROSDEP_KEYS = {
     "psutil": "python3-psutil",
     "pytest": "python3-pytest",
     "scipy": "python3-scipy",
+    "skimage": "python3-skimage",
+    "threadpoolctl": "python3-threadpoolctl",
     "tqdm": "python3-tqdm",
     "yaml": "python3-yaml",
     # pip-only (rosdistro keys)

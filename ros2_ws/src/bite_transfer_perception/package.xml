@@ -13,11 +13,24 @@
   <exec_depend>bite_transfer_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-open3d-pip</exec_depend>
+  <exec_depend>python3-trimesh-pip</exec_depend>
+  <exec_depend>python3-mediapipe-pip</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>bite_transfer_control</test_depend>
+  <test_depend>python3-skimage</test_depend>
+  <test_depend>python3-matplotlib</test_depend>
+  <test_depend>python3-pybullet-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -22,6 +22,8 @@ setup(
     entry_points={
         "console_scripts": [
             "static_mouth = bite_transfer_perception.nodes.static_mouth:main",
+            "food_perception = bite_transfer_perception.nodes.food_perception:main",
+            "mouth_tracker = bite_transfer_perception.nodes.mouth_tracker:main",
         ],
     },
 )

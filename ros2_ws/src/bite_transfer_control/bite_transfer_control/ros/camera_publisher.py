@@ -24,15 +24,13 @@ import time
 import traceback
 
 import numpy as np
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from bite_transfer_core.ros.qos import IMAGES
 
 from bite_transfer_control.rates import RateMeter
 
 CAMERA_NODE_NAME = "fake_hardware_camera"
-# Images are reliable, as the RealSense driver's default: a 640x480 frame (0.9-1.2 MB) exceeds Fast
-# DDS's shared-memory segment and goes over UDP in fragments, and best effort then loses most frames
-# here (6-14 of 30 in a test); subscribe with reliable QoS, depth 2.
-CAMERA_QOS = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+# Images are reliable, depth 2 (core ros/qos.IMAGES, the RealSense driver's default); subscribe alike.
+CAMERA_QOS = IMAGES
 
 
 def camera_info_msg(camera, stamp):

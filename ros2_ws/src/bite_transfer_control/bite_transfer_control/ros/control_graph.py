@@ -41,11 +41,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-TOPICS = {  # topic: (type, reliable)
+# topic: (type, reliable).  /diagnostics is read best effort: the fake hardware publishes its
+# diagnostics from the physics thread, and with this client's reliable reader watching (or just
+# unwatched), its 1 kHz loop stalled for 100 ms every second or two (the watchdog then saw the F/T
+# stream stale); a best-effort reader never makes a writer wait.
+TOPICS = {
     "/cmd_twist": (TwistStamped, False), "/joint_states": (JointState, False), "/ee_pose": (PoseStamped, False),
     "/watchdog/status": (DiagnosticArray, False), "/sim/mouth_state": (MouthState, False),
     "/ft_sensor/compensated": (WrenchStamped, False), "/cmd_twist_nominal": (TwistStamped, False),
-    "/diagnostics": (DiagnosticArray, True), "/sim/arm_stopped": (Header, True),
+    "/diagnostics": (DiagnosticArray, False), "/sim/arm_stopped": (Header, True),
     "/sim/faults_set": (Header, True),
 }
 NODES = ("fake_hardware", "ft_compensator", "admittance_controller", "watchdog", "trajectory_follower")

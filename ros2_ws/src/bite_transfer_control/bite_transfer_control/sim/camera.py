@@ -46,8 +46,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from bite_transfer_core.frames import (CAMERA_FRAME, DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_TARGET,
-                                   DEFAULT_T_BASE_CAMERA)
+from bite_transfer_core.frames import (
+    CAMERA_FRAME,
+    DEFAULT_CAMERA_POSITION,
+    DEFAULT_CAMERA_TARGET,
+    DEFAULT_T_BASE_CAMERA,
+)
 from bite_transfer_core.transforms import look_at
 
 __all__ = ["CAMERA_FRAME", "DEFAULT_CAMERA", "DEFAULT_CAMERA_POSITION", "DEFAULT_CAMERA_TARGET", "CameraModel",

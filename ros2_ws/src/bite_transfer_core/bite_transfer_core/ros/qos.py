@@ -15,6 +15,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+# Camera images: reliable, depth 2, as the RealSense driver's default.  A 640x480 frame (0.9-1.2 MB)
+# exceeds Fast DDS's shared-memory segment and goes over UDP in fragments; best effort then lost 6-14
+# of 30 frames here.
+IMAGES = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+
 
 def best_effort(depth: int, deadline: float | None = None) -> QoSProfile:
     """Best effort, KEEP_LAST ``depth``, with a ``deadline`` [s] if given."""

@@ -1,0 +1,167 @@
+"""The mouth tracker's per-frame logic (paper Appendix C, facial keypoint tracking), node-free.
+
+:class:`MouthTracker` turns each RGB-D frame into a :class:`MouthReport`: the face landmarks
+(``face_landmarks.FaceLandmarker``, mediapipe's FaceMesh), the nearest face when there are
+several, the mouth frame from the landmarks and the depth (``mouth_estimation``), moved into
+``base`` with the camera's extrinsics and smoothed by a constant-velocity filter
+(``mouth_filter``).  What the consumers (follower, watchdog, planner) are told:
+
+* a good frame: ``detected``, the smoothed pose, stamped with the frame's stamp;
+* a frame that is stale (stamped more than ``frame_timeout`` before now), has no face, or puts the
+  mouth outside the depth range: ``detected = false`` with the reason, and the last good
+  estimate's pose and stamp, so that a consumer can tell its age;
+* a camera frame that did not come (:meth:`missed`, called when a frame is overdue, 1.5 periods
+  after the last arrived): the first is bridged with the filter's prediction at the frame's
+  expected stamp (``bridged``; the filter itself only ever takes measurements); after that,
+  nothing: a silent camera is told by the silence (the offered QoS deadline, the consumers'
+  timeouts), not by "not detected", which a consumer must take as "the person turned away".
+
+Units: m, s, rad, px.  Poses (4, 4) in base.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from bite_transfer_core.transforms import validate_transforms
+
+from bite_transfer_perception.face_landmarks import FaceLandmarker
+from bite_transfer_perception.mouth_estimation import estimate_mouth, nearest_face, to_base
+from bite_transfer_perception.mouth_filter import ConstantVelocityFilter
+
+MAX_MOUTH_AXIS = 0.2  # [m] an open mouth's ellipse axis is well below this
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """T_base_camera (4, 4); mouth_width, mouth_height [m]: the user's open mouth (d_m); depth_range
+    (near, far) [m] of an accepted mouth; open_ratio: lip gap / mouth width of an open mouth;
+    frame_timeout [s]: an older frame is stale; camera_rate [Hz]: the expected frame rate (a frame
+    is overdue after 1.5 periods); max_faces; filter gains alpha, beta."""
+
+    T_base_camera: np.ndarray
+    mouth_width: float = 0.05
+    mouth_height: float = 0.04
+    depth_range: tuple[float, float] = (0.2, 1.5)
+    open_ratio: float = 0.15
+    frame_timeout: float = 0.5
+    camera_rate: float = 10.0
+    max_faces: int = 3
+    alpha: float = 0.5
+    beta: float = 0.15
+
+    def __post_init__(self):
+        validate_transforms(np.asarray(self.T_base_camera, dtype=float), "T_base_camera")
+        for name in ("mouth_width", "mouth_height"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 < v <= MAX_MOUTH_AXIS):
+                raise ValueError(f"{name}: must be in (0, {MAX_MOUTH_AXIS}] m, got {v!r}")
+        near, far = self.depth_range
+        if not (math.isfinite(near) and math.isfinite(far) and 0.0 < near < far):
+            raise ValueError(f"depth_range: need 0 < near < far [m], got {self.depth_range}")
+        for name in ("frame_timeout", "camera_rate"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name}: must be > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class MouthReport:
+    """One /mouth_state: detected, T_base_mouth (4, 4) (the last good one when not detected; None
+    before the first), stamp [s] (the frame's; the last good estimate's when not detected; NaN
+    before the first), is_open, confidence [0, 1], the user's width and height [m], reason ("" when
+    detected), bridged (a prediction across a dropped frame), and the timings [s] of this frame."""
+
+    detected: bool
+    T_base_mouth: np.ndarray | None
+    stamp: float
+    is_open: bool
+    confidence: float
+    width: float
+    height: float
+    reason: str = ""
+    bridged: bool = False
+    timings: dict = field(default_factory=dict)
+
+
+class MouthTracker:
+    """See the module docstring.  ``landmarker``: a FaceLandmarker (default: one in tracking mode)."""
+
+    def __init__(self, config: TrackerConfig, landmarker: FaceLandmarker | None = None):
+        self.config = config
+        self.landmarker = landmarker or FaceLandmarker(max_faces=config.max_faces, static_image_mode=False)
+        self.filter = ConstantVelocityFilter(alpha=config.alpha, beta=config.beta,
+                                             max_gap=3.0 / config.camera_rate, max_age=2.0 / config.camera_rate)
+        self._good: tuple[float, np.ndarray, bool, float] | None = None  # (stamp, T, is_open, confidence)
+        self._last_frame = -math.inf   # stamp of the last frame processed
+        self._last_out = -math.inf     # stamp of the last report for a frame (processed or bridged)
+        self._due = math.inf           # [now's clock] when the next frame is overdue
+        self._bridged = False          # a prediction already stood in for a missing frame
+
+    def close(self) -> None:
+        self.landmarker.close()
+
+    def lost(self, reason: str, timings: dict | None = None) -> MouthReport:
+        c = self.config
+        if self._good is None:
+            return MouthReport(False, None, math.nan, False, 0.0, c.mouth_width, c.mouth_height, reason,
+                               timings=timings or {})
+        stamp, t, is_open, _ = self._good
+        return MouthReport(False, t, stamp, is_open, 0.0, c.mouth_width, c.mouth_height, reason, timings=timings or {})
+
+    def process(self, stamp: float, rgb, depth, K, now: float) -> MouthReport:
+        """The report of one frame stamped ``stamp`` [s], processed at ``now`` [s, the same clock]."""
+        c = self.config
+        t0 = time.perf_counter()
+        self._last_frame = max(self._last_frame, stamp)
+        self._last_out = max(self._last_out, stamp)
+        self._due = now + 1.5 / c.camera_rate
+        self._bridged = False
+        if now - stamp > c.frame_timeout:
+            return self.lost(f"stale frame: stamped {now - stamp:.2f} s ago (limit {c.frame_timeout:g} s)")
+        faces = self.landmarker.detect(rgb)
+        t1 = time.perf_counter()
+        timings = {"landmarks": t1 - t0}
+        if not faces:
+            timings["total"] = time.perf_counter() - t0
+            return self.lost("no face in the image", timings)
+        k = nearest_face(faces, depth, K) if len(faces) > 1 else 0
+        if k is None:
+            timings["total"] = time.perf_counter() - t0
+            return self.lost(f"{len(faces)} faces, none with a valid depth at the lips", timings)
+        est = estimate_mouth(faces[k], depth, K, mouth_width=c.mouth_width, mouth_height=c.mouth_height,
+                             depth_range=c.depth_range, open_ratio=c.open_ratio)
+        if not est.ok:
+            timings["total"] = time.perf_counter() - t0
+            return self.lost(est.reason, timings)
+        t = self.filter.update(stamp, to_base(est, c.T_base_camera))
+        timings["total"] = time.perf_counter() - t0
+        self._good = (stamp, t, est.is_open, float(est.confidence))
+        return MouthReport(True, t, stamp, est.is_open, float(est.confidence), c.mouth_width, c.mouth_height,
+                           timings=timings)
+
+    def overdue(self, now: float) -> bool:
+        """No frame came for 1.5 camera periods (by arrival: a frame's stamp lags its arrival by the
+        render and the transport, 0.1-0.2 s here)."""
+        return now > self._due
+
+    def missed(self, now: float) -> MouthReport | None:
+        """The report for an overdue frame: the first is bridged by the filter's prediction at the
+        expected stamp; None for the next ones (until a frame comes)."""
+        c = self.config
+        expected = self._last_out + 1.0 / c.camera_rate
+        if not self._bridged and self._good is not None:
+            predicted = self.filter.predict(expected)
+            if predicted is not None:
+                self._bridged = True
+                self._last_out = expected
+                self._due = now + 1.0 / c.camera_rate  # the next overdue check: one period on
+                _, _, is_open, conf = self._good
+                return MouthReport(True, predicted, expected, is_open, 0.5 * conf, c.mouth_width, c.mouth_height,
+                                   "bridged one dropped camera frame", bridged=True)
+        self._bridged = True  # one bridge per silence
+        self._due = math.inf
+        return None
