@@ -35,8 +35,8 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("max_faces", "int", 3, "faces looked for (the nearest is the user)", range=Range(1, 10), read_only=True),
     ParamDef("filter_alpha", "float", 0.5, "the constant-velocity filter's pose gain per frame (1: no smoothing)",
              range=Range(0.0, 1.0, "(]")),
-    ParamDef("filter_beta", "float", 0.15, "the filter's velocity gain per frame", range=Range(0.0, 2.0, "[)"),
-             constraint="below 4 - 2 filter_alpha (stability)"),
+    ParamDef("filter_beta", "float", 0.15, "the filter's velocity gain per frame (below 2: stable for any "
+             "filter_alpha in (0, 1], as an alpha-beta filter needs beta < 4 - 2 alpha)", range=Range(0.0, 2.0, "[)")),
 ))
 
 
@@ -45,8 +45,6 @@ def build(values: dict) -> TrackerConfig:
     if not values["max_depth"] > values["min_depth"]:
         raise ValueError(f"max_depth: must be greater than min_depth ({values['min_depth']:g} m), "
                          f"got {values['max_depth']:g} m")
-    if not values["filter_beta"] < 4.0 - 2.0 * values["filter_alpha"]:
-        raise ValueError(f"filter_beta: must be below 4 - 2 filter_alpha = {4.0 - 2.0 * values['filter_alpha']:g}")
     return TrackerConfig(T_base_camera=t_base_camera(values), mouth_width=values["mouth_width"],
                          mouth_height=values["mouth_height"], depth_range=(values["min_depth"], values["max_depth"]),
                          open_ratio=values["open_ratio"], frame_timeout=values["frame_timeout"],

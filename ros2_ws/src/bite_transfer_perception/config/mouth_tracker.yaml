@@ -26,5 +26,5 @@ mouth_tracker:
     max_faces: 3
     # the constant-velocity filter's pose gain per frame (1: no smoothing); in (0, 1]
     filter_alpha: 0.5
-    # the filter's velocity gain per frame; in [0, 2); below 4 - 2 filter_alpha (stability)
+    # the filter's velocity gain per frame (below 2: stable for any filter_alpha in (0, 1], as an alpha-beta filter needs beta < 4 - 2 alpha); in [0, 2)
     filter_beta: 0.15

@@ -72,9 +72,11 @@ class FoodPerceptionNode(Node):
         self.camera = CameraSync(self, callback_group=sensors)
         self.create_subscription(PoseStamped, "/ee_pose", self._on_pose, best_effort(10), callback_group=sensors)
         self._pub = self.create_publisher(FoodGeometry, "/food_geometry", LATCHED)
-        # its own mutually exclusive group: rclpy's ActionClient keeps its goals in plain dicts
-        self._follower = ActionClient(self, ExecuteBite, "/execute_bite",
-                                      callback_group=MutuallyExclusiveCallbackGroup())
+        # its own mutually exclusive group, and goals are sent from a callback of that group (_send):
+        # sent from the service's thread, a goal's response was once handled before rclpy's ActionClient
+        # had recorded the request ("Ignoring unexpected goal response") and the turn was never heard of
+        self._follower_group = MutuallyExclusiveCallbackGroup()
+        self._follower = ActionClient(self, ExecuteBite, "/execute_bite", callback_group=self._follower_group)
         self.create_service(PerceiveFood, "/perceive_food", self._on_perceive,
                             callback_group=MutuallyExclusiveCallbackGroup())
 
@@ -128,6 +130,9 @@ class FoodPerceptionNode(Node):
         if latest is None or time.monotonic() - latest.arrival > s.frame_timeout:
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no camera frame (colour, depth and camera_info "
                                   f"of one stamp) in {s.frame_timeout:g} s")
+        end = time.monotonic() + s.frame_timeout  # (a node just started may not have heard /ee_pose yet)
+        while self._pose_age() > POSE_TIMEOUT and time.monotonic() < end:
+            time.sleep(0.02)
         perception = FoodPerception(config)
         if s.active:
             self._active_views(perception, n)
@@ -183,15 +188,27 @@ class FoodPerceptionNode(Node):
                 except PerceptionError as exc:
                     self.get_logger().error(f"/perceive_food: the fork could not turn back: {exc}")
 
-    def _fork_now(self) -> np.ndarray:
+    def _pose_age(self) -> float:
         with self._pose_lock:
             newest = self._poses.newest
-            fork = self._poses.at(newest)
-        age = self.get_clock().now().nanoseconds * 1e-9 - newest
+        return self.get_clock().now().nanoseconds * 1e-9 - newest
+
+    def _fork_now(self) -> np.ndarray:
+        with self._pose_lock:
+            fork = self._poses.at(self._poses.newest)
+        age = self._pose_age()
         if fork is None or age > POSE_TIMEOUT:
             what = "no /ee_pose" if fork is None else f"the latest /ee_pose is {age:.1f} s old"
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"{what}: the fork's pose is unknown")
         return fork
+
+    def _send(self, goal, on_goal):
+        """Send ``goal`` from a one-shot timer in the action client's callback group; the timer."""
+        def fire():
+            timer.cancel()
+            self._follower.send_goal_async(goal).add_done_callback(on_goal)
+        timer = self.create_timer(0.0, fire, callback_group=self._follower_group)
+        return timer
 
     def _move(self, here: np.ndarray, target: np.ndarray) -> None:
         """Turn the fork from ``here`` to ``target`` (base) through the follower; PerceptionError if it fails."""
@@ -214,8 +231,10 @@ class FoodPerceptionNode(Node):
                 return
             handle.get_result_async().add_done_callback(on_result)
 
-        self._follower.send_goal_async(goal).add_done_callback(on_goal)
-        if not done.wait(self.settings.move_timeout):
+        timer = self._send(goal, on_goal)
+        finished = done.wait(self.settings.move_timeout)
+        self.destroy_timer(timer)
+        if not finished:
             raise PerceptionError(PerceiveStatus.FAILED,
                                   f"the fork's turn did not end in {self.settings.move_timeout:g} s")
         if box.get("rejected"):
