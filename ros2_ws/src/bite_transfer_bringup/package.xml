@@ -12,6 +12,12 @@
   <exec_depend>bite_transfer_planner</exec_depend>
   <exec_depend>bite_transfer_perception</exec_depend>
   <exec_depend>bite_transfer_control</exec_depend>
+  <exec_depend>bite_transfer_core</exec_depend>
+  <exec_depend>bite_transfer_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>rclpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -135,6 +135,7 @@ def food_part() -> dict:
 def tracker_part(seconds: float = 10.0) -> dict:
     """fake_hardware + mouth_tracker in their own processes; this process measures."""
     import rclpy
+    from bite_transfer_control.ros.control_graph import pose_msg
     from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
     from bite_transfer_core.ros.time import to_seconds
     from bite_transfer_msgs.msg import MouthState
@@ -142,18 +143,18 @@ def tracker_part(seconds: float = 10.0) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import qos_profile_sensor_data
 
-    from bite_transfer_control.ros.control_graph import pose_msg
-
+    nodes = (("bite_transfer_control", "fake_hardware"), ("bite_transfer_perception", "mouth_tracker"))
     procs = [subprocess.Popen([sys.executable, "-m", f"{pkg}.nodes.{name}"], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, start_new_session=True)
-             for pkg, name in (("bite_transfer_control", "fake_hardware"), ("bite_transfer_perception", "mouth_tracker"))]
+                              stderr=subprocess.DEVNULL, start_new_session=True) for pkg, name in nodes]
     rclpy.init()
     node = rclpy.create_node("perception_bench_tracker")
     logs = {"est": [], "sim": [], "diag": []}
     node.create_subscription(MouthState, "/mouth_state", lambda m: logs["est"].append((time.time(), m)), 50)
-    node.create_subscription(MouthState, "/sim/mouth_state", lambda m: logs["sim"].append(m), qos_profile_sensor_data)
-    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: logs["diag"].extend(
-        [{kv.key: kv.value for kv in s.values} for s in m.status if s.name == "mouth_tracker"]), qos_profile_sensor_data)
+    node.create_subscription(MouthState, "/sim/mouth_state", lambda m: logs["sim"].append(m),
+                             qos_profile_sensor_data)
+    def on_diagnostics(m) -> None:
+        logs["diag"].extend({kv.key: kv.value for kv in s.values} for s in m.status if s.name == "mouth_tracker")
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos_profile_sensor_data)
     person = node.create_client(SetPerson, "/sim/set_person")
 
     def spin(t: float) -> None:

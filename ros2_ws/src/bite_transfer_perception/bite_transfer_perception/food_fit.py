@@ -69,6 +69,8 @@ MISSING_DISTANCE = 0.002  # [m] a model sample farther than this from the data i
 MISSING_WEIGHT = 0.01  # [m] score per unit missing fraction
 GRAZING_COS = 0.3  # model samples viewed more obliquely than ~73 deg are not expected in the data
 COARSE_KEEP = 1.5  # starts whose coarse cost is within this factor of the best are refined
+COARSE_NFEV = 15  # function evaluations of a start on the coarse points
+REFINE_NFEV = 25  # ... and of a refinement on N_FIT points
 TIE_TOLERANCE = (0.05, 2e-5)  # (relative, [m]) scores this close to a primitive's best are ties
 SHRINK = 0.01  # shrink residual per point and mm of size (a ~0.02 mm bias where the data constrain)
 _FD_STEP = 1e-5  # forward-difference step (mm, rad)
@@ -157,18 +159,35 @@ def _diameter(p: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- oriented box
+def _open3d_box(obb) -> tuple:
+    """(R (3, 3), extents (3,), centre (3,)) of an open3d OrientedBoundingBox, or Nones if degenerate."""
+    r, ext, c = np.asarray(obb.R, float), np.asarray(obb.extent, float), np.asarray(obb.center, float)
+    ok = (np.all(np.isfinite(r)) and np.all(np.isfinite(ext)) and np.all(np.isfinite(c)) and np.all(ext > 1e-6)
+          and np.allclose(r.T @ r, np.eye(3), atol=1e-6))
+    return (r, ext, c) if ok else (None, None, None)
+
+
 def oriented_box(points) -> OrientedBox:
     """Minimal oriented bounding box (open3d) of points (N, 3) [m], axes ordered z >= x >= y."""
     p = _check_points(points)
-    obb = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p)).get_minimal_oriented_bounding_box(robust=True)
-    r, ext = np.asarray(obb.R, float), np.asarray(obb.extent, float)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
+    r, ext, centre = _open3d_box(cloud.get_minimal_oriented_bounding_box(robust=True))
+    if r is None:  # open3d's minimal box is now and then degenerate (zero extents, "Invalid oriented
+        # bounding box"): its PCA box, then a numpy PCA box
+        r, ext, centre = _open3d_box(cloud.get_oriented_bounding_box(robust=True))
+    if r is None:
+        centre = p.mean(axis=0)
+        r = np.linalg.svd(p - centre, full_matrices=False)[2].T
+        local = (p - centre) @ r
+        centre = centre + r @ (0.5 * (local.max(axis=0) + local.min(axis=0)))
+        ext = local.max(axis=0) - local.min(axis=0)
     order = np.argsort(-ext)  # longest, second, shortest
     z_ax = r[:, order[0]] / np.linalg.norm(r[:, order[0]])
     x_ax = r[:, order[1]] - (r[:, order[1]] @ z_ax) * z_ax
     x_ax /= np.linalg.norm(x_ax)
     t = np.eye(4)
     t[:3, :3] = np.column_stack([x_ax, np.cross(z_ax, x_ax), z_ax])
-    t[:3, 3] = np.asarray(obb.center, float)
+    t[:3, 3] = centre
     e = ext[[order[1], order[2], order[0]]]
     return OrientedBox(t, e, float(np.prod(e)))
 
@@ -401,10 +420,10 @@ def _fit_primitive(food_type, pts_mm, coarse_mm, box_mm, centre, tree, views) ->
     (the hidden side of a box) is not extended into unobserved space."""
     sdf, bounds, shrink = _SPECS[food_type]
     c, r, e = box_mm
-    starts = [(r0, _solve(sdf, bounds, shrink, coarse_mm, r0, np.r_[np.zeros(3), o0, s0], 15))
+    starts = [(r0, _solve(sdf, bounds, shrink, coarse_mm, r0, np.r_[np.zeros(3), o0, s0], COARSE_NFEV))
               for r0, o0, s0 in _inits(food_type, c, r, e)]
     cut = COARSE_KEEP * min(res.cost for _, res in starts)
-    fits = [_evaluate(food_type, _solve(sdf, bounds, shrink, pts_mm, r0, res.x, 25), r0, centre, tree, views)
+    fits = [_evaluate(food_type, _solve(sdf, bounds, shrink, pts_mm, r0, res.x, REFINE_NFEV), r0, centre, tree, views)
             for r0, res in starts if res.cost <= cut]
     best = min(f.score for f, _ in fits)
     tol = TIE_TOLERANCE[0] * best + TIE_TOLERANCE[1]

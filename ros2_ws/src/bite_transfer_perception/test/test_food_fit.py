@@ -228,3 +228,20 @@ def test_unphysical_sizes_raise():
     pts = pts[np.linalg.norm(pts[:, :2], axis=1) < 0.12]
     with pytest.raises(ValueError, match=r"^fit: no primitive gives a physical result .*outside \[2, 150\] mm"):
         fit_food(pts)
+
+
+def test_a_degenerate_open3d_box_falls_back_and_the_fit_holds():
+    """A real fused cloud of a celery piece (four rendered views, 0.2 mm registration jitter) on which
+    open3d's minimal oriented box comes out with zero extents ("Invalid oriented bounding box"): the
+    fit then started from nonsense and chose a melon.  The box falls back to open3d's PCA box."""
+    import os
+
+    data = np.load(os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "celery_degenerate_obb.npz"))
+    pts = data["points"].astype(float)
+    raw = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).get_minimal_oriented_bounding_box(robust=True)
+    assert np.allclose(np.asarray(raw.extent), 0.0)  # the open3d behaviour this guards against
+    box = oriented_box(pts)
+    np.testing.assert_allclose(box.extents, [0.0177, 0.0090, 0.0606], atol=3e-3)  # (a PCA box: not minimal)
+    fit = fit_food(pts, view_points=data["views"].astype(float))
+    assert fit.food_type == "celery"
+    np.testing.assert_allclose(np.sort(fit.extents), np.sort(make_food("celery").extents), atol=1e-3)

@@ -1,0 +1,87 @@
+"""food_perception's active views through the trajectory follower, against the fake hardware (issue 12,
+points 4 and 5): the control graph with the camera, the F/T sensor calibrated, and for each of the four
+food types at two sizes (/sim/set_food) one /perceive_food that turns the fork about its tines through
+four views (ExecuteBite goals with ``base_frame``) and back.  Each must give the right type with its
+extents and centroid within 3 mm, its main axis within 10 degrees and its volume within 15 % of
+/sim/food_geometry, and the fork must be back where it started.
+
+The graph runs under SCHED_FIFO as in test_control_graph.py, with the camera at 5 Hz and the
+watchdog's F/T timeout and the follower's watchdog timeout at 0.12 s (bite_transfer_bringup
+perception_bench.py says why: with the camera rendering on the same two cores, the kernel's fair
+server preempts the real-time loops for up to 50 ms at a time).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rclpy
+from bite_transfer_bringup.perception_bench import GRAPH_TIMEOUTS, food_errors, run_food, within_bounds
+from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, pose_of, realtime_client
+from bite_transfer_core.realtime import set_normal
+from bite_transfer_core.transforms import rotation_angle
+from bite_transfer_msgs.srv import PerceiveFood, SetFood
+
+pytestmark = pytest.mark.control_graph
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    log_dir = str(tmp_path_factory.mktemp("perception_graph"))
+    g = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=True,
+                     extra={"fake_hardware": ["-p", "camera_rate:=5.0"], **GRAPH_TIMEOUTS})
+    realtime_client()
+    rclpy.init()
+    client = GraphClient(rclpy, "perception_graph_test")
+    node = None
+    try:
+        g.start()
+        node = subprocess.Popen([sys.executable, "-m", "bite_transfer_perception.nodes.food_perception"],
+                                stdout=open(os.path.join(log_dir, "food_perception.log"), "w"),
+                                stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=set_normal)
+        client.wait_ready(90.0)
+        cal = client.run_calibration()
+        assert cal.status == 0, cal.message
+        perceive = client.node.create_client(PerceiveFood, "/perceive_food")
+        set_food = client.node.create_client(SetFood, "/sim/set_food")
+        assert perceive.wait_for_service(timeout_sec=30.0)
+        yield client, perceive, set_food, node, log_dir
+    finally:
+        client.close()
+        g.stop()
+        if node is not None:
+            node.send_signal(2)
+            node.wait(10.0)
+        rclpy.try_shutdown()
+        set_normal(all_threads=True)
+
+
+def test_active_views_give_every_food_within_the_bounds(graph):
+    client, perceive, set_food, node, log_dir = graph
+    start = pose_of(client.latest("/ee_pose")[1].pose)
+    rows = run_food(client, perceive, set_food)
+    failed = [r for r in rows if not within_bounds(r)]
+    assert not failed, "\n".join(f"{r['case']}: {r}" for r in failed)
+    end = pose_of(client.latest("/ee_pose")[1].pose)
+    assert np.linalg.norm(end[:3, 3] - start[:3, 3]) < 0.005 and rotation_angle(end[:3, :3], start[:3, :3]) < 0.05
+    assert node.poll() is None
+
+
+def test_errors_are_measured_against_the_truth():
+    """food_errors compares sorted extents, the centroid, the sign-free main axis and the volume."""
+    from bite_transfer_msgs.msg import FoodGeometry
+
+    a, b = FoodGeometry(food_type="carrot"), FoodGeometry(food_type="carrot")
+    for m, ext, z in ((a, (0.018, 0.018, 0.06), 0.0), (b, (0.06, 0.018, 0.0185), 0.002)):
+        m.extents.x, m.extents.y, m.extents.z = ext
+        m.pose_on_fork.position.z = z
+        m.volume = 1.5e-5 if m is a else 1.4e-5
+    b.pose_on_fork.orientation.x, b.pose_on_fork.orientation.w = 1.0, 0.0  # turned by pi: the same axis
+    err = food_errors(a, b)
+    assert err["extents_mm"] == pytest.approx(0.5) and err["centroid_mm"] == pytest.approx(2.0)
+    assert err["axis_deg"] == pytest.approx(0.0, abs=1e-6) and err["volume_pct"] == pytest.approx(100 / 14)
+    assert within_bounds({**err, "status": 0}) and not within_bounds({**err, "status": 0, "centroid_mm": 3.5})
