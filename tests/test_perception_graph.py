@@ -13,61 +13,25 @@ server preempts the real-time loops for up to 50 ms at a time).
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
-import numpy as np
 import pytest
-import rclpy
-from bite_transfer_bringup.perception_bench import GRAPH_TIMEOUTS, food_errors, run_food, within_bounds
-from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, pose_of, realtime_client
-from bite_transfer_core.realtime import set_normal
-from bite_transfer_core.transforms import rotation_angle
-from bite_transfer_msgs.srv import PerceiveFood, SetFood
+from bite_transfer_bringup.perception_bench import food_errors, food_graph, run_food, within_bounds
 
 pytestmark = pytest.mark.control_graph
 
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    log_dir = str(tmp_path_factory.mktemp("perception_graph"))
-    g = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=True,
-                     extra={"fake_hardware": ["-p", "camera_rate:=5.0"], **GRAPH_TIMEOUTS})
-    realtime_client()
-    rclpy.init()
-    client = GraphClient(rclpy, "perception_graph_test")
-    node = None
-    try:
-        g.start()
-        node = subprocess.Popen([sys.executable, "-m", "bite_transfer_perception.nodes.food_perception"],
-                                stdout=open(os.path.join(log_dir, "food_perception.log"), "w"),
-                                stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=set_normal)
-        client.wait_ready(90.0)
-        cal = client.run_calibration()
-        assert cal.status == 0, cal.message
-        perceive = client.node.create_client(PerceiveFood, "/perceive_food")
-        set_food = client.node.create_client(SetFood, "/sim/set_food")
-        assert perceive.wait_for_service(timeout_sec=30.0)
-        yield client, perceive, set_food, node, log_dir
-    finally:
-        client.close()
-        g.stop()
-        if node is not None:
-            node.send_signal(2)
-            node.wait(10.0)
-        rclpy.try_shutdown()
-        set_normal(all_threads=True)
+    with food_graph(str(tmp_path_factory.mktemp("perception_graph"))) as handles:
+        yield handles
 
 
 def test_active_views_give_every_food_within_the_bounds(graph):
-    client, perceive, set_food, node, log_dir = graph
-    start = pose_of(client.latest("/ee_pose")[1].pose)
+    client, perceive, set_food, node = graph
     rows = run_food(client, perceive, set_food)
     failed = [r for r in rows if not within_bounds(r)]
     assert not failed, "\n".join(f"{r['case']}: {r}" for r in failed)
-    end = pose_of(client.latest("/ee_pose")[1].pose)
-    assert np.linalg.norm(end[:3, 3] - start[:3, 3]) < 0.005 and rotation_angle(end[:3, :3], start[:3, :3]) < 0.05
+    # each request turns the fork back where it found it (the follower's goal tolerances: 2 mm, 0.02 rad)
+    assert max(r["returned_mm"] for r in rows) < 3.0 and max(r["returned_deg"] for r in rows) < 2.0, rows
     assert node.poll() is None
 
 

@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -72,6 +73,7 @@ def run_food(client, perceive, set_food, cases=FOOD_CASES, num_views: int = 4) -
     from bite_transfer_control.ros.control_graph import pose_msg
     from bite_transfer_control.sim.scene_render import default_t_fork_food
     from bite_transfer_core.geometry.foods import make_food
+    from bite_transfer_core.transforms import rotation_angle
     from bite_transfer_msgs.srv import PerceiveFood, SetFood
 
     rows = []
@@ -83,10 +85,16 @@ def run_food(client, perceive, set_food, cases=FOOD_CASES, num_views: int = 4) -
         if res.status != SetFood.Response.SUCCESS:
             raise RuntimeError(f"/sim/set_food {food_type} x{scale}: {res.message}")
         client.reset_watchdog()
+        before = _pose(client.latest("/ee_pose")[1].pose)
         t0 = time.monotonic()
         out = client.wait(perceive.call_async(PerceiveFood.Request(num_views=num_views)), 180.0)
+        seconds = time.monotonic() - t0
+        time.sleep(0.3)
+        after = _pose(client.latest("/ee_pose")[1].pose)
         row = {"case": f"{food_type} x{scale:g}", "status": int(out.status), "message": out.message,
-               "seconds": round(time.monotonic() - t0, 1)}
+               "seconds": round(seconds, 1),  # the fork back where the request found it:
+               "returned_mm": float(np.linalg.norm(after[:3, 3] - before[:3, 3]) * 1e3),
+               "returned_deg": math.degrees(rotation_angle(after[:3, :3], before[:3, :3]))}
         if out.status == PerceiveFood.Response.SUCCESS:
             row.update(food_errors(out.food, res.food))
         rows.append(row)
@@ -94,13 +102,16 @@ def run_food(client, perceive, set_food, cases=FOOD_CASES, num_views: int = 4) -
     return rows
 
 
-def food_part() -> dict:
+@contextmanager
+def food_graph(log_dir: str):
+    """The control graph with the camera (5 Hz) and food_perception (active), the F/T sensor
+    calibrated; yields (GraphClient, /perceive_food client, /sim/set_food client, the node's Popen).
+    This process runs at the harness's SCHED_FIFO priority inside (as test_control_graph.py)."""
     import rclpy
     from bite_transfer_control.ros.control_graph import ControlGraph, GraphClient, realtime_client
     from bite_transfer_core.realtime import set_normal
     from bite_transfer_msgs.srv import PerceiveFood, SetFood
 
-    log_dir = tempfile.mkdtemp(prefix="perception_bench_")
     graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=True,
                          extra={"fake_hardware": ["-p", "camera_rate:=5.0"], **GRAPH_TIMEOUTS})
     realtime_client()
@@ -121,7 +132,7 @@ def food_part() -> dict:
         set_food = client.node.create_client(SetFood, "/sim/set_food")
         if not perceive.wait_for_service(timeout_sec=30.0):
             raise RuntimeError("/perceive_food not available")
-        return {"rows": run_food(client, perceive, set_food), "log_dir": log_dir}
+        yield client, perceive, set_food, node
     finally:
         client.close()
         graph.stop()
@@ -132,8 +143,51 @@ def food_part() -> dict:
         set_normal(all_threads=True)
 
 
-def tracker_part(seconds: float = 10.0) -> dict:
-    """fake_hardware + mouth_tracker in their own processes; this process measures."""
+def food_part() -> dict:
+    log_dir = tempfile.mkdtemp(prefix="perception_bench_")
+    with food_graph(log_dir) as (client, perceive, set_food, _node):
+        return {"rows": run_food(client, perceive, set_food), "log_dir": log_dir}
+
+
+def frame_times(node, spin, frames: int) -> dict:
+    """The landmark model's and the whole tracker's time per frame [ms] on ``frames`` live camera
+    frames, run here (mouth_tracking.MouthTracker, as the node runs it), the node not running."""
+    from bite_transfer_perception.camera_extrinsics import DEFAULT_ORIENTATION, DEFAULT_POSITION, t_base_camera
+    from bite_transfer_perception.mouth_tracking import MouthTracker, TrackerConfig
+    from bite_transfer_perception.ros.camera_sync import CameraSync
+
+    tracker = MouthTracker(TrackerConfig(T_base_camera=t_base_camera(
+        {"camera_position": DEFAULT_POSITION, "camera_orientation": DEFAULT_ORIENTATION})))
+    times = {"landmarks": [], "total": [], "detected": 0, "arrival": []}
+
+    def on_frame(frame) -> None:
+        times["arrival"].append((time.time() - frame.stamp) * 1e3)  # the fake camera's render and transport
+        rep = tracker.process(frame.stamp, frame.rgb, frame.depth, frame.K, frame.stamp)
+        times["detected"] += rep.detected
+        for key in ("landmarks", "total"):
+            if key in rep.timings:
+                times[key].append(rep.timings[key] * 1e3)
+
+    camera = CameraSync(node, on_frame=on_frame)
+    deadline = time.monotonic() + frames / 5.0 + 60.0
+    while len(times["total"]) < frames and time.monotonic() < deadline:
+        spin(0.1)
+    camera.destroy()
+    tracker.close()
+    arrival = times["arrival"]
+    out = {"frames": len(times["total"]), "detected": times["detected"],
+           "camera_ms_median": float(np.median(arrival)), "camera_ms_p95": float(np.percentile(arrival, 95))}
+    for key in ("landmarks", "total"):
+        v = times[key][1:]  # (the first frame builds the model's graph)
+        out[f"{key}_ms_median"], out[f"{key}_ms_p95"] = float(np.median(v)), float(np.percentile(v, 95))
+    progress(f"tracker, in process on {out['frames']} live frames: landmark model {out['landmarks_ms_median']:.1f} "
+             f"/ {out['landmarks_ms_p95']:.1f} ms, whole tracker {out['total_ms_median']:.1f} / "
+             f"{out['total_ms_p95']:.1f} ms (median / p95)")
+    return out
+
+
+def tracker_part(seconds: float = 10.0, frames: int = 100) -> dict:
+    """fake_hardware, then mouth_tracker, in their own processes; this process measures."""
     import rclpy
     from bite_transfer_control.ros.control_graph import pose_msg
     from bite_transfer_core.frames import DEFAULT_T_BASE_MOUTH
@@ -143,9 +197,11 @@ def tracker_part(seconds: float = 10.0) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import qos_profile_sensor_data
 
-    nodes = (("bite_transfer_control", "fake_hardware"), ("bite_transfer_perception", "mouth_tracker"))
-    procs = [subprocess.Popen([sys.executable, "-m", f"{pkg}.nodes.{name}"], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, start_new_session=True) for pkg, name in nodes]
+    def start(pkg: str, name: str) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", f"{pkg}.nodes.{name}"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+
+    procs = [start("bite_transfer_control", "fake_hardware")]
     rclpy.init()
     node = rclpy.create_node("perception_bench_tracker")
     logs = {"est": [], "sim": [], "diag": []}
@@ -194,7 +250,9 @@ def tracker_part(seconds: float = 10.0) -> dict:
         return row
 
     try:
-        progress("tracker: fake_hardware + mouth_tracker starting")
+        progress("tracker: fake_hardware starting; the tracker's time per frame in this process first")
+        per_frame = frame_times(node, spin, frames)
+        procs.append(start("bite_transfer_perception", "mouth_tracker"))
         deadline = time.monotonic() + 90.0
         while not any(m.detected for _, m in logs["est"]) and time.monotonic() < deadline:
             spin(0.5)
@@ -206,7 +264,7 @@ def tracker_part(seconds: float = 10.0) -> dict:
         rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         spin(2.0)  # (the motion is of the sim clock: setting it jumps the head; measured once it moves smoothly)
         rows.append(measure("head moving (3 cm, 2 cm, 4 s period)", seconds))
-        return {"rows": rows}
+        return {"rows": rows, "per_frame": per_frame}
     finally:
         for p in procs:
             p.send_signal(2)
@@ -225,6 +283,18 @@ def markdown(results: dict) -> str:
                   "| case | detected | position median / max [mm] | normal max [deg] | camera to /mouth_state "
                   "median / p95 [ms] | landmark model median / p95 [ms] | whole tracker median / p95 [ms] |",
                   "|---|---|---|---|---|---|---|"]
+        pf = results["tracker"]["per_frame"]
+        head = [f"Per frame, on {pf['frames']} live 640x480 frames run in the benchmark's process (the node "
+                f"stopped; {pf['detected']} detections): landmark model (mediapipe FaceMesh with its face detector) "
+                f"{pf['landmarks_ms_median']:.1f} ms median, {pf['landmarks_ms_p95']:.1f} ms p95; the whole tracker "
+                f"(landmarks, nearest face, mouth frame from depth, filter) {pf['total_ms_median']:.1f} ms median, "
+                f"{pf['total_ms_p95']:.1f} ms p95 (target: at most 30 ms).  Of the camera-to-/mouth_state latency "
+                f"below, the fake camera itself (stamp at the physics snapshot to the frame's arrival: the render in its own "
+                f"process and the 2 MB of images over DDS) takes {pf['camera_ms_median']:.0f} ms median, "
+                f"{pf['camera_ms_p95']:.0f} ms p95.", "",
+                "The node, against /sim/mouth_state (its own per-second timing figures: the median of the "
+                "per-second medians and the largest per-second p95):", ""]
+        lines[-2:-2] = head
         for r in results["tracker"]["rows"]:
             lines.append(f"| {r['case']} | {r['detected']}/{r['messages']} | {r['position_mm_median']:.1f} / "
                          f"{r['position_mm_max']:.1f} | {r['normal_deg_max']:.2f} | {r['latency_ms_median']:.0f} / "

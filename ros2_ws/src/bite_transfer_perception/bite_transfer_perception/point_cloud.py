@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from bite_transfer_core.transforms import interpolate_poses, invert_transform, validate_transforms
+from bite_transfer_core.transforms import interpolate_poses, invert_transform, rotation_angle, validate_transforms
 
 from bite_transfer_perception.intrinsics import check_intrinsics
 
@@ -98,13 +98,17 @@ class PoseHistory:
     """Recent stamped poses (a bounded, time-ordered buffer of /ee_pose) and the pose at a stamp.
 
     ``at(t)`` interpolates (SLERP) between the poses just before and after ``t``, if they are at
-    most ``max_gap`` [s] apart; a stamp beyond the newest pose is answered with the newest when
-    within ``max_extrapolation`` [s] (the fork is still during a view); otherwise None."""
+    most ``max_gap`` [s] apart or the fork did not move between them (within ``still_distance``
+    [m] and ``still_angle`` [rad]: a stream that paused while the fork stood still still knows
+    where it was); a stamp beyond the newest pose is answered with the newest when within
+    ``max_extrapolation`` [s] (the fork is still during a view); otherwise None."""
 
-    def __init__(self, horizon: float = 5.0, max_gap: float = 0.1, max_extrapolation: float = 0.05):
+    def __init__(self, horizon: float = 5.0, max_gap: float = 0.1, max_extrapolation: float = 0.05,
+                 still_distance: float = 5e-4, still_angle: float = 0.005):
         if not (horizon > 0 and max_gap > 0 and max_extrapolation >= 0):
             raise ValueError("PoseHistory: horizon and max_gap must be > 0, max_extrapolation >= 0")
         self.horizon, self.max_gap, self.max_extrapolation = horizon, max_gap, max_extrapolation
+        self.still_distance, self.still_angle = still_distance, still_angle
         self._t: list[float] = []
         self._T: list[np.ndarray] = []
 
@@ -129,6 +133,10 @@ class PoseHistory:
             del self._t[:cut], self._T[:cut]
         return True
 
+    def _still(self, a: np.ndarray, b: np.ndarray) -> bool:
+        return (float(np.linalg.norm(a[:3, 3] - b[:3, 3])) <= self.still_distance
+                and float(rotation_angle(a[:3, :3], b[:3, :3])) <= self.still_angle)
+
     def at(self, t: float) -> np.ndarray | None:
         if not self._t or not math.isfinite(t):
             return None
@@ -140,6 +148,6 @@ class PoseHistory:
         if i == 0:
             return self._T[0].copy() if self._t[0] - t <= self.max_extrapolation else None
         t0, t1 = self._t[i - 1], self._t[i]
-        if t1 - t0 > self.max_gap:
+        if t1 - t0 > self.max_gap and not self._still(self._T[i - 1], self._T[i]):
             return None
         return interpolate_poses(self._T[i - 1], self._T[i], np.array([(t - t0) / (t1 - t0)]))[0]

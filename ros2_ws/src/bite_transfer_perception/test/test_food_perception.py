@@ -146,8 +146,12 @@ def test_pose_history_interpolates_and_refuses_gaps():
     assert h.add(1.0, a) and h.add(1.05, b) and not h.add(1.04, a) and not h.add(1.06, np.full((4, 4), np.nan))
     np.testing.assert_allclose(h.at(1.025)[:3, 3], (0.005, 0, 0), atol=1e-9)
     assert h.at(1.06) is not None and h.at(1.2) is None and h.at(0.9) is None
-    h.add(1.5, a)
-    assert h.at(1.3) is None  # 0.45 s between the two poses around it: no pose
+    h.add(1.5, b)
+    np.testing.assert_allclose(h.at(1.3), b)  # 0.45 s without a pose, but the fork stood still
+    c = b.copy()
+    c[:3, 3] = (0.02, 0.0, 0.0)
+    h.add(2.0, c)
+    assert h.at(1.8) is None  # 0.5 s without a pose while the fork moved 1 cm: unknown
 
 
 # --- views, fusion and fit: the accuracy of issue 12, point 5 ------------------------------------

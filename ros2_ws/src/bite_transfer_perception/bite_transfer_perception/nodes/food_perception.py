@@ -149,6 +149,10 @@ class FoodPerceptionNode(Node):
         if frame is None:
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no camera frame for {timeout:g} s")
         fork = self._pose_at(frame.stamp)
+        wait = time.monotonic() + POSE_TIMEOUT  # the poses after the frame's stamp may still be on their way
+        while fork is None and self._poses.newest < frame.stamp and time.monotonic() < wait:
+            time.sleep(0.01)
+            fork = self._pose_at(frame.stamp)
         if fork is None:
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no /ee_pose within "
                                   f"{self.settings.pose_tolerance:g} s of the frame stamped {frame.stamp:.3f} s")

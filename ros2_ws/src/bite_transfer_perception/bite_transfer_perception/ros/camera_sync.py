@@ -83,10 +83,16 @@ class CameraSync:
         self.latest: Frame | None = None
         self.frames = 0
         self.rejected: dict[str, int] = {}
-        for topic, cls, cb in ((f"{prefix}/color/image_raw", Image, self._on_colour),
-                               (f"{prefix}/depth/image_raw", Image, self._on_depth),
-                               (f"{prefix}/camera_info", CameraInfo, self._on_info)):
-            node.create_subscription(cls, topic, cb, IMAGES, callback_group=callback_group)
+        self._subs = [node.create_subscription(cls, topic, cb, IMAGES, callback_group=callback_group)
+                      for topic, cls, cb in ((f"{prefix}/color/image_raw", Image, self._on_colour),
+                                             (f"{prefix}/depth/image_raw", Image, self._on_depth),
+                                             (f"{prefix}/camera_info", CameraInfo, self._on_info))]
+
+    def destroy(self) -> None:
+        """Stop listening (the subscriptions are destroyed)."""
+        for sub in self._subs:
+            self._node.destroy_subscription(sub)
+        self._subs = []
 
     @staticmethod
     def _key(msg) -> int:
