@@ -289,8 +289,8 @@ def markdown(results: dict) -> str:
                 f"{pf['landmarks_ms_median']:.1f} ms median, {pf['landmarks_ms_p95']:.1f} ms p95; the whole tracker "
                 f"(landmarks, nearest face, mouth frame from depth, filter) {pf['total_ms_median']:.1f} ms median, "
                 f"{pf['total_ms_p95']:.1f} ms p95 (target: at most 30 ms).  Of the camera-to-/mouth_state latency "
-                f"below, the fake camera itself (stamp at the physics snapshot to the frame's arrival: the render in its own "
-                f"process and the 2 MB of images over DDS) takes {pf['camera_ms_median']:.0f} ms median, "
+                f"below, the fake camera itself (stamp at the physics snapshot to the frame's arrival: the render "
+                f"in its own process and the 2 MB of images over DDS) takes {pf['camera_ms_median']:.0f} ms median, "
                 f"{pf['camera_ms_p95']:.0f} ms p95.", "",
                 "The node, against /sim/mouth_state (its own per-second timing figures: the median of the "
                 "per-second medians and the largest per-second p95):", ""]
