@@ -143,10 +143,37 @@ def food_graph(log_dir: str):
         set_normal(all_threads=True)
 
 
+def passive_request(client, perceive, num_views: int = 3) -> dict:
+    """One passive /perceive_food (the node's ``active`` set false, then back): its time and answer."""
+    from bite_transfer_control.ros.control_graph import parameter
+    from bite_transfer_msgs.srv import PerceiveFood
+    from rcl_interfaces.srv import SetParameters
+
+    params = client.node.create_client(SetParameters, "/food_perception/set_parameters")
+
+    def set_active(on: bool) -> None:
+        if not params.wait_for_service(timeout_sec=10.0):
+            raise RuntimeError("/food_perception/set_parameters not available")
+        res = client.wait(params.call_async(SetParameters.Request(parameters=[parameter("active", on)])), 10.0)
+        if not res.results[0].successful:
+            raise RuntimeError(f"active:={on} refused: {res.results[0].reason}")
+
+    set_active(False)
+    try:
+        t0 = time.monotonic()
+        out = client.wait(perceive.call_async(PerceiveFood.Request(num_views=num_views)), 60.0)
+        row = {"status": int(out.status), "message": out.message, "seconds": round(time.monotonic() - t0, 2)}
+    finally:
+        set_active(True)
+    progress(f"passive /perceive_food ({num_views} frames): {row['message']} ({row['seconds']} s)")
+    return row
+
+
 def food_part() -> dict:
     log_dir = tempfile.mkdtemp(prefix="perception_bench_")
     with food_graph(log_dir) as (client, perceive, set_food, _node):
-        return {"rows": run_food(client, perceive, set_food), "log_dir": log_dir}
+        rows = run_food(client, perceive, set_food)
+        return {"rows": rows, "passive": passive_request(client, perceive), "log_dir": log_dir}
 
 
 def frame_times(node, spin, frames: int) -> dict:
@@ -314,6 +341,10 @@ def markdown(results: dict) -> str:
             lines.append(f"| {r['case']} | {r['type']} | {r['extents_mm']:.2f} | {r['centroid_mm']:.2f} | "
                          f"{r['axis_deg']:.2f} | {r['volume_pct']:+.1f} | {r['seconds']} | "
                          f"{'yes' if within_bounds(r) else 'NO'} |")
+        p = results["food"].get("passive")
+        if p:
+            lines += ["", f"One passive /perceive_food (`active:=false`, the last food, 3 frames at the camera's "
+                      f"5 Hz): {p['seconds']} s, status {p['status']}: {p['message']}."]
     return "\n".join(lines) + "\n"
 
 

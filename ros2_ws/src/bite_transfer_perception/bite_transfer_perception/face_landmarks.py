@@ -13,10 +13,14 @@ face_recognition_models).  FaceMesh gives 468 landmarks with a full inner-lip co
 640x480 renders, 2 shared cores: ~5-8 ms a frame tracking, ~13 ms detecting: FaceDetection and
 FaceMesh on a crop), tracks between frames (it skips the detector while the previous frame's
 landmarks still frame the face) and copes with the ~37 deg off-axis view of the default camera
-(mouth within 0.3-3.4 mm of the truth on those renders, test_mouth_tracking.py); dlib's frontal
-HOG detector is known to lose faces beyond ~30 deg of yaw.  dlib is not installed in this environment, so it
-was not measured.  ``refine_landmarks`` stays False: with the refined (attention) lips the
-mouth's median error on nine rendered head poses was 2.5 mm against 1.5 mm without.
+(mouth within 0.3-3.4 mm of the truth on those renders, test_mouth_tracking.py).  dlib was
+measured once, outside the project's environment (dlib-bin 20.0.1, face_recognition_models'
+68-point predictor), on the default camera's render: its HOG detector found the face and its
+inner-lip midpoint lay 1.5 px from the true mouth pixel, but detector + predictor took 34 ms a
+frame (128 ms with one upsampling; 29 ms on the astronaut photo), against 6-9 ms for FaceMesh
+tracking on the same two cores: over the tracker's 30 ms budget on its own, with no tracking.
+``refine_landmarks`` stays False: with the refined (attention) lips the mouth's median error on
+nine rendered head poses was 2.5 mm against 1.5 mm without.
 
 Cropping.  FaceMesh's own face detector looks at a 128x128 downscale of the whole frame and
 then runs its landmark model on the face's region.  With ``crop=True`` a ``FaceDetection`` (the

@@ -33,9 +33,9 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              "bridged by the filter); the offered QoS deadline is 2 periods", "Hz", range=Range(0.5, 120.0),
              read_only=True),
     ParamDef("max_faces", "int", 3, "faces looked for (the nearest is the user)", range=Range(1, 10), read_only=True),
-    ParamDef("filter_alpha", "float", 0.5, "the constant-velocity filter's pose gain per frame (1: no smoothing)",
+    ParamDef("filter_alpha", "float", 0.7, "the constant-velocity filter's pose gain per frame (1: no smoothing)",
              range=Range(0.0, 1.0, "(]")),
-    ParamDef("filter_beta", "float", 0.15, "the filter's velocity gain per frame (below 2: stable for any "
+    ParamDef("filter_beta", "float", 0.4, "the filter's velocity gain per frame (below 2: stable for any "
              "filter_alpha in (0, 1], as an alpha-beta filter needs beta < 4 - 2 alpha)", range=Range(0.0, 2.0, "[)")),
 ))
 

@@ -50,8 +50,11 @@ class TrackerConfig:
     frame_timeout: float = 0.5
     camera_rate: float = 10.0
     max_faces: int = 3
-    alpha: float = 0.5
-    beta: float = 0.15
+    # the filter's gains (alpha-beta, per frame): a head accelerating at a (a 3.6 cm, 4 s sway: 0.09
+    # m/s^2) lags by a T^2 (1 - alpha) / beta, 3 mm at (0.5, 0.15) and 0.7 mm here; landmark noise
+    # (1-2 mm) passes at about 0.8 of its size
+    alpha: float = 0.7
+    beta: float = 0.4
 
     def __post_init__(self):
         validate_transforms(np.asarray(self.T_base_camera, dtype=float), "T_base_camera")

@@ -25,6 +25,6 @@ mouth_tracker:
     # faces looked for (the nearest is the user); in [1, 10]; read-only (set at start)
     max_faces: 3
     # the constant-velocity filter's pose gain per frame (1: no smoothing); in (0, 1]
-    filter_alpha: 0.5
+    filter_alpha: 0.7
     # the filter's velocity gain per frame (below 2: stable for any filter_alpha in (0, 1], as an alpha-beta filter needs beta < 4 - 2 alpha); in [0, 2)
-    filter_beta: 0.15
+    filter_beta: 0.4
