@@ -16,7 +16,7 @@ PYTEST_DIRS := $(wildcard $(WS)/src/*/test) $(ROOT)/tests
 DEMO_OUT ?= $(ROOT)/demo_out
 BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
-.PHONY: setup apt venv build test lint pytest test-control-graph demo bench clean
+.PHONY: setup apt venv build test lint pytest test-control-graph test-perception demo bench bench-perception clean
 
 setup: apt $(VENV)/.requirements.stamp $(WS)/install/.build.stamp $(VENV)/bin/bite-transfer
 
@@ -68,6 +68,12 @@ pytest: setup
 test-control-graph: setup
 	$(ENV) && python -m pytest -m control_graph $(ROOT)/tests/test_control_graph.py
 
+# The perception nodes' tests alone (issue 12: the libraries, the nodes against fake_hardware, the active
+# views through the control graph; about 5 min).
+test-perception: setup
+	$(ENV) && python -m pytest $(WS)/src/bite_transfer_perception/test $(ROOT)/tests/test_perception_nodes.py \
+	  $(ROOT)/tests/test_perception_graph.py
+
 test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
@@ -83,6 +89,10 @@ bench: setup
 	  && bite-transfer plan --food carrot --preset vertical --method ce --seed 0 --json $(BENCH_PLAN) \
 	  && python -m bite_transfer_control.bench_control --plan $(BENCH_PLAN) \
 	  && python -m bite_transfer_control.ros.bench_fake_hardware --seconds 10
+
+# The perception accuracy and speed against the fake hardware (about 7 min; writes docs/results/perception.*).
+bench-perception: setup
+	$(ENV) && python -m bite_transfer_bringup.perception_bench --out $(ROOT)/docs/results
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log

@@ -68,3 +68,22 @@ def test_discovery_is_limited_to_localhost():
                   if open(f"/sys/class/net/{name}/operstate").read().strip() == "up")
     if has_lan:
         assert _joins_spdp_multicast("SUBNET")
+
+
+def test_cv2_comes_from_exactly_one_opencv_wheel():
+    """mediapipe's declared dependencies would add opencv-contrib-python beside opencv-python-headless:
+    two wheels writing one cv2/ folder (the last install wins, file by file).  requirements-nodeps.txt
+    installs it without them; this checks what the environment imports after the install."""
+    import importlib.metadata as md
+
+    import cv2
+    import mediapipe
+
+    opencv = sorted({d.metadata["Name"].lower() for d in md.distributions()
+                     if (d.metadata["Name"] or "").lower().startswith("opencv")})
+    assert opencv == ["opencv-python-headless"], opencv
+    files = {str(f) for f in md.distribution("opencv-python-headless").files or ()}
+    assert "cv2/__init__.py" in files
+    assert os.path.realpath(cv2.__file__).startswith(os.path.realpath(VENV))
+    assert cv2.__version__ == version("opencv-python-headless").rsplit(".", 1)[0]
+    assert version("mediapipe") == "0.10.14" and hasattr(mediapipe.solutions, "face_mesh")
