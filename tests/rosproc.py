@@ -18,9 +18,23 @@ def _normal_policy(argv: list[str]) -> list[str]:
     inherit it (its seconds of planning would take a core from the real-time graph).  Through
     ``chrt`` rather than a preexec_fn, which makes subprocess fork the whole (big, real-time)
     test process instead of using vfork."""
-    if os.sched_getscheduler(0) == os.SCHED_OTHER:
+    if os.sched_getscheduler(0) == os.SCHED_OTHER or argv[:2] == ["chrt", "-f"]:
         return list(argv)
     return ["chrt", "--other", "0", *argv]
+
+
+def realtime(argv: list[str], priority: int) -> list[str]:
+    """``argv`` under SCHED_FIFO ``priority`` (``chrt -f``) where this process may set it (root or
+    CAP_SYS_NICE), as the control graph's nodes run (bite_transfer_control ros/control_graph.py);
+    unchanged otherwise.  Under the normal policy, a node next to a busy test process on two cores
+    saw its 500 Hz input stall for 50 ms now and then."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # a probe: this process, then back
+    except (PermissionError, OSError):
+        return list(argv)
+    os.sched_setscheduler(0, policy, param)
+    return ["chrt", "-f", str(priority), *argv]
 
 
 @contextmanager

@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from bite_transfer_control.ros.control_graph import PRIORITY
 from bite_transfer_core.ros.qos import best_effort
 from bite_transfer_core.ros.time import to_seconds
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -26,7 +27,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosproc import process
+from rosproc import process, realtime
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from test_fake_hardware import CLI, Probe, fake_hardware_argv
@@ -126,7 +127,10 @@ class Compensated:
 @pytest.fixture(scope="module")
 def graph():
     rclpy.init()
-    with process(fake_hardware_argv("-p", "camera_rate:=0.0")) as hw, process(WATCHDOG_ARGV) as wd:
+    # under SCHED_FIFO as in the control graph (its PRIORITY): under the normal policy, next to this
+    # test's own 500 Hz streams, the F/T stream stalled 54 ms once in a full run and the status went FT_STALE
+    with process(realtime(fake_hardware_argv("-p", "camera_rate:=0.0"), PRIORITY["fake_hardware"])) as hw, \
+            process(realtime(WATCHDOG_ARGV, PRIORITY["watchdog"])) as wd:
         probe = WatchdogProbe()
         try:
             probe.status(0, lambda s: s.level == OK, timeout=40.0)

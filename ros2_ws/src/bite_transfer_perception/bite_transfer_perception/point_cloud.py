@@ -119,6 +119,10 @@ class PoseHistory:
     def newest(self) -> float:
         return self._t[-1] if self._t else -math.inf
 
+    @property
+    def oldest(self) -> float:
+        return self._t[0] if self._t else math.inf
+
     def add(self, t: float, T) -> bool:
         """Add the pose T (4, 4) stamped t [s]; False (ignored) for a non-finite pose or an old stamp."""
         T = np.asarray(T, dtype=float)

@@ -144,15 +144,21 @@ class FoodPerceptionNode(Node):
         return outcome.fit, outcome.message
 
     def _view(self, perception: FoodPerception, after: float, timeout: float):
-        """Add the first frame stamped after ``after`` [s] whose fork pose is known."""
-        frame = self.camera.wait_newer(after, timeout)
-        if frame is None:
-            raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no camera frame for {timeout:g} s")
-        fork = self._pose_at(frame.stamp)
-        wait = time.monotonic() + POSE_TIMEOUT  # the poses after the frame's stamp may still be on their way
-        while fork is None and self._poses.newest < frame.stamp and time.monotonic() < wait:
-            time.sleep(0.01)
+        """Add the first frame stamped after ``after`` [s] whose fork pose is known (a frame older than
+        every pose heard, as the first frames of a node just started, is passed over)."""
+        end = time.monotonic() + timeout
+        while True:
+            frame = self.camera.wait_newer(after, max(0.0, end - time.monotonic()))
+            if frame is None:
+                raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no camera frame for {timeout:g} s")
             fork = self._pose_at(frame.stamp)
+            wait = time.monotonic() + POSE_TIMEOUT  # the poses after the frame's stamp may still be on their way
+            while fork is None and self._poses.newest < frame.stamp and time.monotonic() < wait:
+                time.sleep(0.01)
+                fork = self._pose_at(frame.stamp)
+            if fork is not None or frame.stamp >= self._poses.oldest or time.monotonic() >= end:
+                break
+            after = frame.stamp
         if fork is None:
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no /ee_pose within "
                                   f"{self.settings.pose_tolerance:g} s of the frame stamped {frame.stamp:.3f} s")
