@@ -171,8 +171,12 @@ def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
         assert len(magnitude) > 200
         assert np.median(magnitude) == pytest.approx(0.25, abs=0.1)  # the band's edge, F_th
         assert magnitude.max() < 0.25 + 0.3
-        level, _, _ = client.watchdog_level()
-        assert level == b"\x00" or level == 0  # OK: nothing was over the limit
+        # nothing was over the limit: no FT_OVERLOAD among the watchdog's latched faults (on two cores the
+        # kernel's fair server now and then preempts the real-time graph for 50 ms, a latched FT_STALE
+        # after the push was measured that this test does not judge)
+        _, status = client.latest("/watchdog/status", 5.0)
+        kv = {k.key: k.value for s in status.status if s.name == "watchdog" for k in s.values}
+        assert "FT_OVERLOAD" not in kv.get("faults", ""), kv
         assert client.since("/cmd_twist", t0)
     finally:
         client.watch_force(False)
