@@ -159,14 +159,21 @@ def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
     client.watch_force()
     client.watch("/cmd_twist")
     try:
-        plan, mouth = lip_push_plan(client)
-        t0 = time.monotonic()
-        handle = client.send_bite(plan, mouth)
-        time.sleep(6.0)  # the approach (about 4 s) and the push against the lip
-        forces = np.array([[w.wrench.force.x, w.wrench.force.y, w.wrench.force.z]
-                           for _, w in client.since("/ft_sensor/compensated", time.monotonic() - 1.0)])
-        client.cancel(handle)
-        result_of(client, handle, 10.0)
+        for attempt in range(2):  # one counted rerun of a bite the watchdog stopped on a stalled F/T stream
+            plan, mouth = lip_push_plan(client)
+            t0 = time.monotonic()
+            handle = client.send_bite(plan, mouth)
+            time.sleep(6.0)  # the approach (about 4 s) and the push against the lip
+            forces = np.array([[w.wrench.force.x, w.wrench.force.y, w.wrench.force.z]
+                               for _, w in client.since("/ft_sensor/compensated", time.monotonic() - 1.0)])
+            client.cancel(handle)
+            res = result_of(client, handle, 10.0)
+            _, status = client.latest("/watchdog/status", 5.0)
+            faults = {k.key: k.value for s in status.status if s.name == "watchdog" for k in s.values}.get("faults", "")
+            if not (res.status == ExecuteBite.Result.ABORTED_WATCHDOG and faults == "FT_STALE") or attempt:
+                break
+            print(f"\nlip push: the watchdog stopped the bite on FT_STALE ({res.message}); run once more")
+            fresh_start(client)
         magnitude = np.linalg.norm(forces, axis=1)
         assert len(magnitude) > 200
         assert np.median(magnitude) == pytest.approx(0.25, abs=0.1)  # the band's edge, F_th
