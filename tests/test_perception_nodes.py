@@ -35,6 +35,9 @@ from rosproc import process
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # as the watchdog subscribes: best effort is compatible with the tracker's reliable writer, and the
 # 0.5 s deadline it asks for is longer than the two camera periods the tracker offers
+# a node just started answers at once, before its camera subscriptions have matched the camera's
+# writers (1-3 s here under load): the food_perception tests give it the time to hear a first frame
+JUST_STARTED = ("-p", "frame_timeout:=6.0")
 MOUTH_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, deadline=Duration(seconds=0.5))
 
 
@@ -245,7 +248,7 @@ def perceive(probe, service: str, num_views: int = 3, timeout: float = 60.0):
 
 @pytest.fixture(scope="module")
 def food_node(probe, hardware):
-    with process(node_argv("bite_transfer_perception", "food_perception", "-p", "active:=false")) as proc:
+    with process(node_argv("bite_transfer_perception", "food_perception", "-p", "active:=false", *JUST_STARTED)) as proc:
         yield proc
         assert proc.poll() is None, "food_perception died"
 
@@ -277,7 +280,7 @@ def test_no_food_colour_is_no_food_detected(probe, hardware, tmp_path):
     colours.write_text("blueberry:\n  - {lower: [100, 150, 40], upper: [130, 255, 255]}\n")
     with process(node_argv("bite_transfer_perception", "food_perception", "-r", "__node:=food_perception_blue",
                            "-r", "/perceive_food:=/perceive_food_blue", "-p", "active:=false",
-                           "-p", f"food_colours_file:={colours}")) as proc:
+                           "-p", f"food_colours_file:={colours}", *JUST_STARTED)) as proc:
         res = perceive(probe, "/perceive_food_blue", 2)
         assert proc.poll() is None
     assert res.status == PerceiveFood.Response.NO_FOOD_DETECTED, res.message
@@ -295,7 +298,7 @@ def test_no_camera_is_a_sensor_timeout(probe, hardware):
 
 def test_active_views_without_the_follower_fail_with_the_reason(probe, hardware):
     with process(node_argv("bite_transfer_perception", "food_perception", "-r", "__node:=food_perception_active",
-                           "-r", "/perceive_food:=/perceive_food_active")) as proc:
+                           "-r", "/perceive_food:=/perceive_food_active", *JUST_STARTED)) as proc:
         res = perceive(probe, "/perceive_food_active", 2)
         assert proc.poll() is None
     assert res.status == PerceiveFood.Response.FAILED and "no /execute_bite server" in res.message
