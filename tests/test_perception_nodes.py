@@ -248,7 +248,8 @@ def perceive(probe, service: str, num_views: int = 3, timeout: float = 60.0):
 
 @pytest.fixture(scope="module")
 def food_node(probe, hardware):
-    with process(node_argv("bite_transfer_perception", "food_perception", "-p", "active:=false", *JUST_STARTED)) as proc:
+    argv = node_argv("bite_transfer_perception", "food_perception", "-p", "active:=false", *JUST_STARTED)
+    with process(argv) as proc:
         yield proc
         assert proc.poll() is None, "food_perception died"
 
