@@ -99,7 +99,6 @@ class MouthTracker:
         self.filter = ConstantVelocityFilter(alpha=config.alpha, beta=config.beta,
                                              max_gap=3.0 / config.camera_rate, max_age=2.0 / config.camera_rate)
         self._good: tuple[float, np.ndarray, bool, float] | None = None  # (stamp, T, is_open, confidence)
-        self._last_frame = -math.inf   # stamp of the last frame processed
         self._last_out = -math.inf     # stamp of the last report for a frame (processed or bridged)
         self._due = math.inf           # [now's clock] when the next frame is overdue
         self._bridged = False          # a prediction already stood in for a missing frame
@@ -119,7 +118,6 @@ class MouthTracker:
         """The report of one frame stamped ``stamp`` [s], processed at ``now`` [s, the same clock]."""
         c = self.config
         t0 = time.perf_counter()
-        self._last_frame = max(self._last_frame, stamp)
         self._last_out = max(self._last_out, stamp)
         self._due = now + 1.5 / c.camera_rate
         self._bridged = False
