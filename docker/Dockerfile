@@ -22,6 +22,8 @@ RUN python3 -m pip install --break-system-packages --no-cache-dir \
       open3d==0.20.0 \
       opencv-python-headless==5.1.0.95 \
       rosbags==0.11.9 \
+      mcap==1.6.0 \
+      zstandard==0.26.0 \
       matplotlib==3.11.2 \
       scipy==1.17.1 \
       tqdm==4.70.1 \

@@ -40,6 +40,7 @@ ROSDEP_KEYS = {
     "threadpoolctl": "python3-threadpoolctl",
     "tqdm": "python3-tqdm",
     "yaml": "python3-yaml",
+    "zstandard": "python3-zstandard",
     # pip-only (rosdistro keys)
     "open3d": "python3-open3d-pip",
     "pybullet": "python3-pybullet-pip",
@@ -49,6 +50,7 @@ ROSDEP_KEYS = {
     "fcl": "python3-fcl-pip",  # PyPI python-fcl
     "kmedoids": "python3-kmedoids-pip",
     "manifold3d": "python3-manifold3d-pip",
+    "mcap": "python3-mcap-pip",  # PyPI mcap (Foxglove's MCAP reader/writer)
     "mediapipe": "python3-mediapipe-pip",
     "rosbags": "python3-rosbags-pip",
     "torch": "python3-torch-pip",

@@ -9,18 +9,24 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", ["config/feeding_graph.yaml"]),
+        ("share/" + package_name + "/launch", ["launch/feeding.launch.py"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="Bite Transfer Maintainers",
     maintainer_email="maintainers@bite-transfer.dev",
-    description="The bite-transfer command (run, nodes; verbs contributed by the other packages).",
+    description="The bite-transfer command (run, nodes, bringup, bag, demo; verbs contributed by the other "
+                "packages), the default feeding graph and its launch file.",
     license="Apache-2.0",
     entry_points={
         # The command's verbs; other packages register theirs in the same group.
         "bite_transfer.verbs": [
             "run = bite_transfer_bringup.verbs.run:RunVerb",
             "nodes = bite_transfer_bringup.verbs.nodes:NodesVerb",
+            "bringup = bite_transfer_bringup.verbs.bringup:BringupVerb",
+            "bag = bite_transfer_bringup.verbs.bag:BagVerb",
+            "demo = bite_transfer_bringup.verbs.demo:DemoVerb",
         ],
     },
 )
