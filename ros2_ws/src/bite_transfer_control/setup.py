@@ -27,6 +27,7 @@ setup(
             "admittance_controller = bite_transfer_control.nodes.admittance_controller:main",
             "trajectory_follower = bite_transfer_control.nodes.trajectory_follower:main",
             "watchdog = bite_transfer_control.nodes.watchdog:main",
+            "feeding_coordinator = bite_transfer_control.nodes.feeding_coordinator:main",
             # benchmark (prints figures): bite-transfer run bite_transfer_control bench_fake_hardware
             "bench_fake_hardware = bite_transfer_control.ros.bench_fake_hardware:main",
         ],

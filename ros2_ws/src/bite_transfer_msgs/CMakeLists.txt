@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CostWeights.msg"
   "msg/BitePlan.msg"
   "msg/BiteEvent.msg"
+  "msg/BiteRecord.msg"
   "srv/PlanBite.srv"
   "srv/PerceiveFood.srv"
   "srv/SetFood.srv"

@@ -1,0 +1,246 @@
+"""The graph as the feeding loop uses it (feeding.Parts), over the feeding_coordinator's node.
+
+Clients of /calibrate_ft (CalibrateFT), /perceive_food (PerceiveFood), /plan_bite (PlanBite) and
+/execute_bite (ExecuteBite), /watchdog/reset (Trigger); readers of /mouth_state, /joint_states, /ee_pose, the person's bite
+events and /ft_sensor/compensated (polled as CDR bytes, core ros/cdr.py, into the loop's
+ForceMonitor at 50 Hz).  Every request is sent from a one-shot timer in the clients' own
+callback group and waited for with a bound: rclpy's ActionClient records a goal's future after
+sending it, so a goal sent from another thread can have its answer dropped (perception node, issue
+12).  A failure is :class:`feeding.PartFailed` with the part's own status name and message.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from bite_transfer_core.ros.cdr import decode_stamped6
+from bite_transfer_core.ros.messages import pose_msg
+from bite_transfer_core.ros.polling import PolledSubscription
+from bite_transfer_core.ros.qos import best_effort
+from bite_transfer_core.transforms import pose_to_matrix
+from bite_transfer_msgs.action import CalibrateFT, ExecuteBite
+from bite_transfer_msgs.msg import BiteEvent, BitePlan, MouthState
+from bite_transfer_msgs.srv import PerceiveFood, PlanBite
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.action import ActionClient
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from bite_transfer_control.feeding import Canceled, Food, ForceMonitor, PartFailed, back_out_path
+
+WAIT_STEP = 0.02  # [s] how often a wait looks at the cancel flag
+
+
+def status_name(interface, value: int) -> str:
+    """The name of a status constant of a generated message class (e.g. PlanBite.Response)."""
+    for name in dir(interface):
+        if name.isupper() and not name.startswith("_") and getattr(interface, name) == value:
+            return name
+    return f"STATUS_{value}"
+
+
+def matrix_of(pose) -> np.ndarray:
+    p, o = pose.position, pose.orientation
+    return pose_to_matrix(np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]))
+
+
+class GraphParts:
+    """feeding.Parts on ``node`` with the node's Settings ``s``."""
+
+    def __init__(self, node, settings):
+        self.node, self.s = node, settings
+        self.clients = MutuallyExclusiveCallbackGroup()
+        sensors = ReentrantCallbackGroup()
+        self.calibrate_client = ActionClient(node, CalibrateFT, "/calibrate_ft", callback_group=self.clients)
+        self.execute_client = ActionClient(node, ExecuteBite, "/execute_bite", callback_group=self.clients)
+        self.perceive_client = node.create_client(PerceiveFood, "/perceive_food", callback_group=self.clients)
+        self.plan_client = node.create_client(PlanBite, "/plan_bite", callback_group=self.clients)
+        self.reset_client = node.create_client(Trigger, "/watchdog/reset", callback_group=self.clients)
+        # polled (core ros/polling.py): no Python callback per message of the 100 Hz streams while
+        # the node waits (with callbacks the idle node took a fifth of a core from the graph)
+        self._latest: dict[str, tuple[float, object]] = {}
+        self._readers = {topic: PolledSubscription(node, typ, topic, best_effort(1)) for topic, typ in
+                         (("/mouth_state", MouthState), ("/joint_states", JointState), ("/ee_pose", PoseStamped))}
+        self._bites: list[float] = []  # arrival times of the person's bite events
+        if settings.bite_event_topic:
+            node.create_subscription(BiteEvent, settings.bite_event_topic,
+                                     lambda _m: self._bites.append(time.monotonic()), QoSProfile(depth=10),
+                                     callback_group=sensors)
+        self.monitor = ForceMonitor(settings.contact_force)
+        # drained by the loop's waits (every WAIT_STEP), not by a timer of its own
+        self._force = PolledSubscription(node, WrenchStamped, "/ft_sensor/compensated", best_effort(100), raw=True)
+        self.cancel_requested = False
+        self._active = None  # the running ExecuteBite goal's handle
+
+    # --- the readers --------------------------------------------------------------------
+    def latest(self, topic: str, max_age: float):
+        """The newest message of ``topic`` that arrived within ``max_age`` [s], or None."""
+        taken = self._readers[topic].take_timed()
+        if taken:
+            msg, arrival = taken[-1]
+            self._latest[topic] = (arrival, msg)
+        got = self._latest.get(topic)
+        return got[1] if got is not None and time.monotonic() - got[0] <= max_age else None
+
+    def drain_force(self) -> None:
+        """Feed the compensated wrenches that came since the last call to the ForceMonitor."""
+        for data, arrival in self._force.take_timed():
+            try:
+                _, _, _, values = decode_stamped6(data)
+            except ValueError:
+                continue
+            self.monitor.add(arrival, values[:3])
+
+    # --- sending and waiting ------------------------------------------------------------
+    def _on_group(self, fn):
+        """fn() run from a one-shot timer of the clients' group; an Event and a box with its future."""
+        box, done = {}, threading.Event()
+
+        def fire() -> None:
+            timer.cancel()
+            future = fn()
+            box["future"] = future
+            future.add_done_callback(lambda _f: done.set())
+        timer = self.node.create_timer(0.0, fire, callback_group=self.clients)
+        return timer, box, done
+
+    def _wait(self, fn, timeout: float, what: str, cancelable: bool = True):
+        """The result of the future fn() returns; PartFailed("TIMEOUT") after ``timeout`` [s]; Canceled on
+        a cancel (when ``cancelable``)."""
+        timer, box, done = self._on_group(fn)
+        try:
+            end = time.monotonic() + timeout
+            while not done.wait(WAIT_STEP):
+                self.drain_force()
+                if cancelable and self.cancel_requested:
+                    raise Canceled()
+                if time.monotonic() > end:
+                    raise PartFailed("TIMEOUT", f"{what}: no answer within {timeout:g} s")
+            return box["future"].result()
+        finally:
+            self.node.destroy_timer(timer)
+
+    def _server(self, client, what: str) -> None:
+        ready = client.wait_for_server if isinstance(client, ActionClient) else client.wait_for_service
+        if not ready(timeout_sec=self.s.server_timeout):
+            raise PartFailed("NO_SERVER", f"no {what} within {self.s.server_timeout:g} s")
+
+    def _goal(self, client, goal, timeout: float, what: str, track: bool = False):
+        """Send an action goal and wait for its result (the result message)."""
+        self._server(client, what)
+        handle = self._wait(lambda: client.send_goal_async(goal), self.s.server_timeout, what, cancelable=False)
+        if handle is None or not handle.accepted:
+            raise PartFailed("REJECTED", f"{what} refused the goal (busy?)")
+        if track:
+            self._active = handle
+        try:
+            return self._wait(handle.get_result_async, timeout, what, cancelable=False).result
+        except PartFailed:
+            self.stop_arm()
+            raise
+        finally:
+            self._active = None
+
+    def stop_arm(self) -> None:
+        """Cancel the running /execute_bite goal, if any (the follower stops the arm at once)."""
+        handle = self._active
+        if handle is not None:
+            self._on_group(handle.cancel_goal_async)
+
+    # --- feeding.Parts --------------------------------------------------------------------
+    def canceled(self) -> bool:
+        return self.cancel_requested
+
+    def force_monitor(self) -> ForceMonitor:
+        return self.monitor
+
+    def reset_watchdog(self) -> None:
+        self._server(self.reset_client, "/watchdog/reset (watchdog)")
+        res = self._wait(lambda: self.reset_client.call_async(Trigger.Request()), self.s.server_timeout,
+                         "/watchdog/reset (watchdog)")
+        if not res.success:
+            raise PartFailed("WATCHDOG_FAULT", res.message)
+        time.sleep(0.1)  # (the follower hears the cleared status at the watchdog's next publish)
+
+    def calibrate(self) -> str:
+        res = self._goal(self.calibrate_client, CalibrateFT.Goal(num_poses=self.s.calibration_poses),
+                         self.s.calibrate_timeout, "/calibrate_ft (ft_compensator)")
+        if res.status != CalibrateFT.Result.SUCCEEDED:
+            raise PartFailed(status_name(CalibrateFT.Result, res.status), res.message)
+        return f"payload {res.mass * 1e3:.1f} g, residual {res.residual:.3f} N"
+
+    def perceive(self) -> Food | None:
+        self._server(self.perceive_client, "/perceive_food (food_perception)")
+        req = PerceiveFood.Request(num_views=self.s.perception_views)
+        res = self._wait(lambda: self.perceive_client.call_async(req), self.s.perceive_timeout,
+                         "/perceive_food (food_perception)")
+        if res.status == PerceiveFood.Response.NO_FOOD_DETECTED:
+            return None
+        if res.status != PerceiveFood.Response.SUCCESS:
+            raise PartFailed(status_name(PerceiveFood.Response, res.status), res.message)
+        return Food(res.food, float(res.food.volume))
+
+    def mouth(self):
+        end = time.monotonic() + self.s.mouth_timeout
+        while time.monotonic() < end:
+            if self.cancel_requested:
+                raise Canceled()
+            m = self.latest("/mouth_state", self.s.mouth_max_age)
+            if m is not None and m.detected:
+                return m
+            time.sleep(WAIT_STEP)
+        raise PartFailed("MOUTH_NOT_DETECTED", f"no detected mouth on /mouth_state younger than "
+                         f"{self.s.mouth_max_age:g} s within {self.s.mouth_timeout:g} s")
+
+    def plan(self, food: Food, mouth, seed: int, method: str):
+        start = self.latest("/joint_states", 1.0)
+        if start is None:
+            raise PartFailed("NO_JOINT_STATES", "no /joint_states within 1 s: the arm's configuration is unknown")
+        self._server(self.plan_client, "/plan_bite (planner)")
+        req = PlanBite.Request(food=food.msg, mouth=mouth, start=start, method=method, seed=seed,
+                               timeout=self.s.plan_timeout)
+        res = self._wait(lambda: self.plan_client.call_async(req), self.s.plan_timeout + 10.0, "/plan_bite (planner)")
+        if res.status != PlanBite.Response.SUCCESS:
+            raise PartFailed(status_name(PlanBite.Response, res.status), res.message)
+        return res.plan
+
+    def _follow(self, plan: BitePlan, mouth, base_frame: bool, what: str) -> None:
+        goal = ExecuteBite.Goal(plan=plan, mouth=mouth, base_frame=base_frame,
+                                max_linear_speed=self.s.max_linear_speed)
+        res = self._goal(self.execute_client, goal, self.s.execute_timeout, what, track=True)
+        if res.status == ExecuteBite.Result.CANCELED and self.cancel_requested:
+            raise Canceled()
+        if res.status != ExecuteBite.Result.SUCCEEDED:
+            raise PartFailed(status_name(ExecuteBite.Result, res.status), res.message)
+
+    def execute(self, plan, mouth) -> None:
+        self._follow(plan, mouth, False, "/execute_bite (trajectory_follower)")
+
+    def wait_bite(self, mouth, timeout: float) -> bool:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if self.cancel_requested:
+                raise Canceled()
+            self.drain_force()
+            if self.monitor.pull > self.s.pull_force or any(t >= t0 for t in self._bites):
+                return True
+            time.sleep(WAIT_STEP)
+        return False
+
+    def back_out(self, plan, mouth) -> None:
+        """Out along the plan reversed, relative to the mouth (base-fixed when the mouth is lost)."""
+        fork = self.latest("/ee_pose", 0.5)
+        if fork is None:
+            raise PartFailed("NO_EE_POSE", "no /ee_pose within 0.5 s: the fork's pose is unknown")
+        now = self.latest("/mouth_state", self.s.mouth_max_age)
+        tracked = now is not None and now.detected
+        poses = [matrix_of(p) for p in plan.fork_poses]
+        T_plan = matrix_of(mouth.pose)
+        path = back_out_path(matrix_of(fork.pose), poses, T_plan, matrix_of(now.pose) if tracked else T_plan)
+        out = BitePlan(header=plan.header, method="back_out", fork_poses=[pose_msg(t) for t in path])
+        self.cancel_requested = False  # (a cancel's back-out must not cancel itself)
+        self._follow(out, mouth, not tracked, "/execute_bite (trajectory_follower, back-out)")
