@@ -6,9 +6,10 @@ re-planning) as a sequence of stages over the parts of the graph.
 the mouth, plan, execute the transfer, wait for the bite (the pull on the fork, or the person's
 bite event), back out along the executed path reversed, re-perceive, and repeat until the food is
 gone (no food detected, or less than ``min_volume``) or ``max_bites``.  A goal starts by clearing
-the watchdog's latched faults (/watchdog/reset: refused while a cause remains, which ends the goal).  Every call into the graph
-goes through :class:`Parts` (the node implements it with its service and action clients); a part
-that fails raises :class:`PartFailed` with its own status and message, which end the goal
+the watchdog's latched faults (/watchdog/reset: refused while a cause remains, which ends the
+goal).  Every call into the graph goes through :class:`Parts` (the node implements it with its
+service and action clients); a part that fails raises :class:`PartFailed` with its own status
+and message, which end the goal
 ABORTED as ``"<stage>: <status>: <message>"``.  Cancel: the node stops the arm at once (it
 cancels the running /execute_bite goal); the loop then backs out if the fork was at the person.
 
@@ -24,7 +25,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from enum import Enum, IntEnum
+from enum import IntEnum, StrEnum
 from typing import Protocol
 
 import numpy as np
@@ -45,7 +46,7 @@ class FeedStatus(IntEnum):
         return self.name
 
 
-class Stage(str, Enum):
+class Stage(StrEnum):
     """The stage names of the Feed feedback."""
 
     START = "start"

@@ -9,10 +9,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from bite_transfer_core.transforms import matrix_to_quat, pose_to_matrix, rotvec_to_matrix
-
 from bite_transfer_control import feeding_coordinator_params as fcp
 from bite_transfer_control.feeding import BiteOutcome, FeedStatus, ForceMonitor, Stage, back_out_path, mouth_axis
+from bite_transfer_core.transforms import matrix_to_quat, pose_to_matrix, rotvec_to_matrix
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "config", "feeding_coordinator.yaml")
 

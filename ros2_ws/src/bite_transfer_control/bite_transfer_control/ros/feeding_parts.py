@@ -1,9 +1,10 @@
 """The graph as the feeding loop uses it (feeding.Parts), over the feeding_coordinator's node.
 
-Clients of /calibrate_ft (CalibrateFT), /perceive_food (PerceiveFood), /plan_bite (PlanBite) and
-/execute_bite (ExecuteBite), /watchdog/reset (Trigger); readers of /mouth_state, /joint_states, /ee_pose, the person's bite
-events and /ft_sensor/compensated (polled as CDR bytes, core ros/cdr.py, into the loop's
-ForceMonitor at 50 Hz).  Every request is sent from a one-shot timer in the clients' own
+Clients of /calibrate_ft (CalibrateFT), /perceive_food (PerceiveFood), /plan_bite (PlanBite),
+/execute_bite (ExecuteBite) and /watchdog/reset (Trigger); readers (polled, core ros/polling.py) of
+/mouth_state, /joint_states, /ee_pose and /ft_sensor/compensated (CDR bytes, core ros/cdr.py, into
+the loop's ForceMonitor at every step of a wait), and of the person's bite events.  Every request
+is sent from a one-shot timer in the clients' own
 callback group and waited for with a bound: rclpy's ActionClient records a goal's future after
 sending it, so a goal sent from another thread can have its answer dropped (perception node, issue
 12).  A failure is :class:`feeding.PartFailed` with the part's own status name and message.
