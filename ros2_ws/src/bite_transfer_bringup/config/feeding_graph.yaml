@@ -3,17 +3,30 @@
 #   bite-transfer bringup [this file]          # starts them, waits until all are up, Ctrl-C stops all
 #   ros2 launch bite_transfer_bringup feeding.launch.py    # the same graph on a native ROS 2 install
 #
-# Per node: package and executable (as `ros2 run` takes them), name (the ROS node name),
-# parameter_files (`$(find-pkg-share <package>)` is the package's installed share folder; a
-# relative path is relative to this file), parameters (set after the files, as -p name:=value),
-# remappings (from: to), and realtime (a SCHED_FIFO priority where the user may set one: root or
-# CAP_SYS_NICE; else the node runs under the normal policy).  A test checks that the launch file
-# names the same executables, parameter files, parameters, remappings and priorities.
+# Top level: ready_timeout [s] (default 60), stop_timeout [s] (SIGKILL that long after SIGINT;
+# default 8), nodes.  Per node (any other key is an error; bite_transfer_bringup/graph.py checks):
+#   name             the ROS node name (-r __node:=name), unique; a parameter file needs a section
+#                    for it (`name:`, `/**:`)
+#   package, executable   as `ros2 run` takes them (found through the ament index)
+#   parameter_files  a list; `$(find-pkg-share <package>)` is the package's installed share folder,
+#                    a relative path is relative to this file; each must exist
+#   parameters       name: value, set after the files (-p name:=value); floats as 5.0, lists of one
+#                    kind ([0.0, 0.01]), nested mappings as dotted names; `--set node.name:=value`
+#                    overrides them from the command line
+#   remappings       from: to (-r from:=to; `__ns: /x` puts the node in a namespace)
+#   realtime         a SCHED_FIFO priority 1-99 where the user may set one (root or CAP_SYS_NICE;
+#                    else the normal policy, said once); without it the normal policy, always
+#   env              NAME: value, added to the node's environment (launch: additional_env)
+#   enabled          false leaves the node out (default true; the launch file then omits it)
+# A test (test/test_graph.py) checks that launch/feeding.launch.py names the same nodes,
+# executables, parameter files, parameters, remappings, priorities and env.
 #
 # The timeouts below are the ones that hold on a 2-core machine with the camera rendering and the
 # perception nodes fitting and tracking next to the 500 Hz loops (bringup perception_bench.py):
-# the watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts 0.12 s (0.05 s on a graph
-# without the camera), the camera at 5 Hz, the mouth (tracked per camera frame) allowed 0.6 s.
+# the watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts 0.12 s (0.05 s on a
+# graph without the camera), the camera at 5 Hz, the mouth (tracked per camera frame) allowed 1 s (the
+# head moves a few mm/s), and the tracker bridging 0.4 s of a face hidden by the fork; the planner
+# and the food fit at a higher niceness than the camera and the tracker.
 ready_timeout: 90.0   # [s] every node must be up (in the ROS graph) within this
 
 nodes:
@@ -41,30 +54,33 @@ nodes:
     package: bite_transfer_control
     executable: watchdog
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/watchdog.yaml"]
-    parameters: {ft_timeout: 0.12, mouth_timeout: 0.6}
+    parameters: {ft_timeout: 0.12, mouth_timeout: 1.0}
     realtime: 40
 
   - name: trajectory_follower
     package: bite_transfer_control
     executable: trajectory_follower
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/trajectory_follower.yaml"]
-    parameters: {watchdog_timeout: 0.12, mouth_timeout: 0.6}
+    parameters: {watchdog_timeout: 0.12, mouth_timeout: 1.0}
     realtime: 35
 
   - name: food_perception
     package: bite_transfer_perception
     executable: food_perception
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/food_perception.yaml"]
+    nice: 5    # the fit is background work: the camera, the tracker and the loops come first
 
   - name: mouth_tracker
     package: bite_transfer_perception
     executable: mouth_tracker
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/mouth_tracker.yaml"]
+    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 0.4}   # the camera's rate above: a frame is overdue after 1.5 periods
 
   - name: planner
     package: bite_transfer_planner
     executable: planner
     parameter_files: ["$(find-pkg-share bite_transfer_planner)/config/planner.yaml"]
+    nice: 10   # seconds of search at 100 % of a core: after everything that watches the person
 
   - name: feeding_coordinator
     package: bite_transfer_control

@@ -27,6 +27,9 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=Range(0.05, 10.0), constraint="greater than min_depth"),
     ParamDef("open_ratio", "float", 0.15, "inner-lip gap / mouth-corner width above which the mouth is open",
              range=Range(0.0, 1.0, "()")),
+    ParamDef("occlusion_bridge", "float", 0.0, "a frame without the face or the mouth (the fork in front of it) "
+             "this soon after a good one is bridged by the filter's prediction (0: never; at most 2 camera "
+             "periods take effect: the filter predicts no further)", "s", range=Range(0.0, 2.0)),
     ParamDef("frame_timeout", "float", 0.5, "a frame stamped longer ago than this is stale (detected = false)", "s",
              range=Range(0.01, 10.0)),
     ParamDef("camera_rate", "float", 10.0, "the camera's frame rate: a frame is overdue after 1.5 periods (one is "
@@ -48,6 +51,7 @@ def build(values: dict) -> TrackerConfig:
     return TrackerConfig(T_base_camera=t_base_camera(values), mouth_width=values["mouth_width"],
                          mouth_height=values["mouth_height"], depth_range=(values["min_depth"], values["max_depth"]),
                          open_ratio=values["open_ratio"], frame_timeout=values["frame_timeout"],
+                         occlusion_bridge=values["occlusion_bridge"],
                          camera_rate=values["camera_rate"], max_faces=values["max_faces"],
                          alpha=values["filter_alpha"], beta=values["filter_beta"])
 

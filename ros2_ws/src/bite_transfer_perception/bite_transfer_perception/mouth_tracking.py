@@ -14,7 +14,11 @@ several, the mouth frame from the landmarks and the depth (``mouth_estimation``)
   after the last arrived): the first is bridged with the filter's prediction at the frame's
   expected stamp (``bridged``; the filter itself only ever takes measurements); after that,
   nothing: a silent camera is told by the silence (the offered QoS deadline, the consumers'
-  timeouts), not by "not detected", which a consumer must take as "the person turned away".
+  timeouts), not by "not detected", which a consumer must take as "the person turned away";
+* with ``occlusion_bridge`` > 0, a frame in which the face or the mouth is not found (the fork and
+  the food in front of the face from the camera's side, near the mouth) within that time of the
+  last good estimate is bridged by the filter's prediction at its stamp (``bridged``, confidence
+  halved, the reason kept); after that, ``detected = false``.  0 (the default): never.
 
 Units: m, s, rad, px.  Poses (4, 4) in base.
 """
@@ -55,6 +59,7 @@ class TrackerConfig:
     # (1-2 mm) passes at about 0.8 of its size
     alpha: float = 0.7
     beta: float = 0.4
+    occlusion_bridge: float = 0.0  # [s] a face or mouth not found this soon after a good one is predicted
 
     def __post_init__(self):
         validate_transforms(np.asarray(self.T_base_camera, dtype=float), "T_base_camera")
@@ -69,6 +74,8 @@ class TrackerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be > 0, got {v!r}")
+        if not (math.isfinite(self.occlusion_bridge) and self.occlusion_bridge >= 0.0):
+            raise ValueError(f"occlusion_bridge: must be >= 0, got {self.occlusion_bridge!r}")
 
 
 @dataclass(frozen=True)
@@ -114,6 +121,18 @@ class MouthTracker:
         stamp, t, is_open, _ = self._good
         return MouthReport(False, t, stamp, is_open, 0.0, c.mouth_width, c.mouth_height, reason, timings=timings or {})
 
+    def _not_found(self, stamp: float, reason: str, timings: dict) -> MouthReport:
+        """A frame without a usable face: bridged within ``occlusion_bridge`` of the last good one, else lost."""
+        c = self.config
+        if self._good is not None and 0.0 <= stamp - self._good[0] <= c.occlusion_bridge:
+            predicted = self.filter.predict(stamp)
+            if predicted is not None:
+                _, _, is_open, conf = self._good
+                return MouthReport(True, predicted, stamp, is_open, 0.5 * conf, c.mouth_width, c.mouth_height,
+                                   f"bridged ({stamp - self._good[0]:.2f} s since the last good frame): {reason}",
+                                   bridged=True, timings=timings)
+        return self.lost(reason, timings)
+
     def process(self, stamp: float, rgb, depth, K, now: float) -> MouthReport:
         """The report of one frame stamped ``stamp`` [s], processed at ``now`` [s, the same clock]."""
         c = self.config
@@ -128,16 +147,16 @@ class MouthTracker:
         timings = {"landmarks": t1 - t0}
         if not faces:
             timings["total"] = time.perf_counter() - t0
-            return self.lost("no face in the image", timings)
+            return self._not_found(stamp, "no face in the image", timings)
         k = nearest_face(faces, depth, K) if len(faces) > 1 else 0
         if k is None:
             timings["total"] = time.perf_counter() - t0
-            return self.lost(f"{len(faces)} faces, none with a valid depth at the lips", timings)
+            return self._not_found(stamp, f"{len(faces)} faces, none with a valid depth at the lips", timings)
         est = estimate_mouth(faces[k], depth, K, mouth_width=c.mouth_width, mouth_height=c.mouth_height,
                              depth_range=c.depth_range, open_ratio=c.open_ratio)
         if not est.ok:
             timings["total"] = time.perf_counter() - t0
-            return self.lost(est.reason, timings)
+            return self._not_found(stamp, est.reason, timings)
         t = self.filter.update(stamp, to_base(est, c.T_base_camera))
         timings["total"] = time.perf_counter() - t0
         self._good = (stamp, t, est.is_open, float(est.confidence))

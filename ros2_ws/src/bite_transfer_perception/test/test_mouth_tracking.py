@@ -29,6 +29,7 @@ from bite_transfer_perception.face_landmarks import (
 )
 from bite_transfer_perception.mouth_estimation import estimate_mouth, lip_depth, nearest_face, to_base
 from bite_transfer_perception.mouth_filter import ConstantVelocityFilter
+from bite_transfer_perception.mouth_tracking import MouthTracker, TrackerConfig
 
 # mediapipe 0.10.14 calls protobuf 4.25's deprecated SymbolDatabase.GetPrototype on every process()
 pytestmark = pytest.mark.filterwarnings("ignore:SymbolDatabase.GetPrototype:UserWarning")
@@ -381,3 +382,31 @@ def test_per_frame_times_static(renderer, static_landmarker):
     print(f"640x480 static mode: FaceLandmarker.detect median {statistics.median(det):.1f} ms, "
           f"estimate_mouth median {statistics.median(est):.2f} ms")
     assert len(faces) == 1
+
+
+@pytest.mark.parametrize("bridge", [0.0, 0.25])
+def test_occlusion_bridge(renderer, bridge):
+    """A frame without a face (the fork in front of it) soon after good ones: with occlusion_bridge the
+    filter's prediction stands in (bridged, half the confidence, the reason kept); later, or with 0,
+    ``detected`` is false."""
+    cam = DEFAULT_CAMERA
+    tracker = MouthTracker(TrackerConfig(T_base_camera=cam.T_base_camera, camera_rate=10.0,
+                                         occlusion_bridge=bridge))
+    try:
+        rgb, depth = renderer.render(default_snapshot("carrot", robot=renderer.robot))
+        for k in range(3):
+            good = tracker.process(0.1 * k, rgb, depth, cam.K, now=0.1 * k + 0.05)
+            assert good.detected and not good.bridged, good.reason
+        blank = np.zeros_like(rgb)
+        first = tracker.process(0.3, blank, depth, cam.K, now=0.35)
+        if bridge:
+            assert first.detected and first.bridged and "no face" in first.reason
+            assert first.confidence == pytest.approx(0.5 * good.confidence)
+            dp, _, _ = _errors(first.T_base_mouth, good.T_base_mouth)
+            assert dp < 0.002  # a still head: the prediction stays where it was
+        else:
+            assert not first.detected and first.reason == "no face in the image"
+        late = tracker.process(0.2 + bridge + 0.1, blank, depth, cam.K, now=0.2 + bridge + 0.15)
+        assert not late.detected and late.stamp == pytest.approx(0.2)  # the last good estimate's stamp
+    finally:
+        tracker.close()
