@@ -47,6 +47,10 @@ class DemoWatcher:
         self.mouths: list[tuple[float, MouthState]] = []
         self.stages: list[tuple[float, str, int, str]] = []  # (time, stage, bite index, detail)
         self._pose = PolledSubscription(n, PoseStamped, "/ee_pose", best_effort(200))
+        # the newest camera frame and info (320x240 at 5 Hz: a callback per frame is cheap)
+        self._frame: dict = {}
+        n.create_subscription(Image, "/camera/color/image_raw", self._keep("image"), best_effort(1))
+        n.create_subscription(CameraInfo, "/camera/camera_info", self._keep("info"), best_effort(1))
         self._force = PolledSubscription(n, WrenchStamped, "/ft_sensor/compensated", best_effort(1000), raw=True)
         for topic, typ, log, qos in (("/sim/food_geometry", FoodGeometry, self.true_food, LATCHED),
                                      ("/sim/bite", BiteEvent, self.bites, QoSProfile(depth=10)),
@@ -67,6 +71,11 @@ class DemoWatcher:
                     del log[:1000]
         return append
 
+    def _keep(self, key: str):
+        def keep(msg) -> None:
+            self._frame[key] = (time.monotonic(), msg)
+        return keep
+
     def _drain(self) -> None:
         poses = [(t, pose_xyz_quat(m.pose)) for m, t in self._pose.take_timed()]
         forces = []
@@ -79,32 +88,36 @@ class DemoWatcher:
             self.poses.extend(poses)
             self.forces.extend(forces)
 
+    def on_executor(self, fn, timeout: float = 10.0):
+        """fn() run on the executor's thread, its return value: rclpy's ActionClient records a goal's
+        (and a result request's) future after sending it, so called from another thread the answer
+        can be taken and dropped first ("Ignoring unexpected goal response"; the demo then waited for
+        a result that had come)."""
+        task = self.executor.create_task(fn)
+        self.executor.wake()
+        end = time.monotonic() + timeout
+        while not task.done():
+            if time.monotonic() > end:
+                raise TimeoutError(f"the executor did not run {fn} within {timeout:g} s")
+            time.sleep(0.005)
+        return task.result()
+
     def stage(self, stage: str, index: int, detail: str) -> None:
         with self.lock:
             self.stages.append((time.monotonic(), stage, index, detail))
 
     def grab_frame(self, timeout: float = 3.0) -> dict | None:
-        """One colour frame, its camera info, and the newest mouth and perceived food at that time."""
-        got: dict = {}
-        done = threading.Event()
-
-        def on_image(msg) -> None:
-            got.setdefault("image", msg)
-            if "info" in got:
-                done.set()
-
-        def on_info(msg) -> None:
-            got.setdefault("info", msg)
-            if "image" in got:
-                done.set()
-        subs = [self.node.create_subscription(Image, "/camera/color/image_raw", on_image, best_effort(1)),
-                self.node.create_subscription(CameraInfo, "/camera/camera_info", on_info, best_effort(1))]
-        try:
-            if not done.wait(timeout):
-                return None
-        finally:
-            for s in subs:
-                self.node.destroy_subscription(s)
+        """The newest colour frame (arrived after this call), its camera info, and the newest mouth,
+        perceived food and fork pose at that time."""
+        t0 = time.monotonic()
+        while time.monotonic() < t0 + timeout:
+            image, info = self._frame.get("image"), self._frame.get("info")
+            if image is not None and info is not None and image[0] >= t0:
+                break
+            time.sleep(0.02)
+        else:
+            return None
+        got = {"image": image[1], "info": info[1]}
         img = got["image"]
         rgb = np.frombuffer(bytes(img.data), np.uint8).reshape(img.height, img.width, 3).copy()
         with self.lock:
@@ -120,6 +133,8 @@ class DemoWatcher:
 
     def close(self) -> None:
         self.executor.shutdown()
+        for sub in (self._pose, self._force):
+            sub.destroy()
         self.node.destroy_node()
 
 

@@ -76,14 +76,15 @@ def run_demo(out: str, overrides: dict, max_bites: int, method: str, graph_file:
                 pending.append(key)
         say(f"== /feed: max_bites {max_bites or 'default'}, method {method or 'default'}")
         goal = Feed.Goal(max_bites=max_bites, method=method)
-        handle = wait(client.send_goal_async(goal, feedback_callback=on_feedback), 30.0, "the /feed goal's answer")
+        sent = watcher.on_executor(lambda: client.send_goal_async(goal, feedback_callback=on_feedback))
+        handle = wait(sent, 30.0, "the /feed goal's answer")
         if not handle.accepted:
             raise RuntimeError("/feed refused the goal")
-        result_future = handle.get_result_async()
+        result_future = watcher.on_executor(handle.get_result_async)
         deadline = time.monotonic() + timeout
         while not result_future.done():
             if time.monotonic() > deadline:
-                wait(handle.cancel_goal_async(), 10.0, "the cancel")
+                wait(watcher.on_executor(handle.cancel_goal_async), 10.0, "the cancel")
                 raise RuntimeError(f"/feed did not end within {timeout:g} s (canceled)")
             dead = graph.first_dead()
             if dead:

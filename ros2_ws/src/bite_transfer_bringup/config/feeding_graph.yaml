@@ -25,7 +25,8 @@
 # perception nodes fitting and tracking next to the 500 Hz loops (bringup perception_bench.py):
 # the watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts 0.12 s (0.05 s on a
 # graph without the camera), the camera at 5 Hz, the mouth (tracked per camera frame) allowed 1 s (the
-# head moves a few mm/s), and the tracker bridging 0.4 s of a face hidden by the fork; the planner
+# head moves a few mm/s), the tracker bridging 1.5 s of a face hidden by the fork (the fork near the mouth, seen from the side) and not taking a
+# mouth 12 mm off its prediction (landmarks shifted by the fork in front of the face); the planner
 # and the food fit at a higher niceness than the camera and the tracker.
 ready_timeout: 90.0   # [s] every node must be up (in the ROS graph) within this
 
@@ -34,7 +35,10 @@ nodes:
     package: bite_transfer_control
     executable: fake_hardware
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/fake_hardware.yaml"]
-    parameters: {camera_rate: 5.0, head_motion_amplitude: [0.0, 0.01, 0.005], head_motion_period: 20.0}
+    # the camera at 320x240 (the D435 model's intrinsics halved) and 5 Hz on two cores (640x480 is 4x the render, the transport and the
+    # tracker's and the fit's work: frames then reached the tracker 1-1.5 s late while the planner ran)
+    parameters: {camera_rate: 5.0, camera_width: 320, camera_height: 240, camera_fx: 307.5, camera_fy: 307.5,
+                 camera_cx: 159.5, camera_cy: 119.5, camera_priority: 30, head_motion_amplitude: [0.0, 0.01, 0.005], head_motion_period: 20.0}
     realtime: 45
 
   - name: ft_compensator
@@ -68,13 +72,15 @@ nodes:
     package: bite_transfer_perception
     executable: food_perception
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/food_perception.yaml"]
+    parameters: {min_points: 80}   # the food is about 35 px across at 320x240
     nice: 5    # the fit is background work: the camera, the tracker and the loops come first
 
   - name: mouth_tracker
     package: bite_transfer_perception
     executable: mouth_tracker
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/mouth_tracker.yaml"]
-    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 0.4}   # the camera's rate above: a frame is overdue after 1.5 periods
+    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 1.5, max_innovation: 0.012}
+    realtime: 30   # the mouth is a safety stream (the follower and the watchdog stop on its silence); 5 ms a frame   # the camera's rate above: a frame is overdue after 1.5 periods
 
   - name: planner
     package: bite_transfer_planner

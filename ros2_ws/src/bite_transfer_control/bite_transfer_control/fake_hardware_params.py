@@ -69,6 +69,9 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     _rate("state_rate", 100.0, "/joint_states and /ee_pose rate", lo=1.0),
     _rate("mouth_rate", 50.0, "/sim/mouth_state rate", lo=1.0),
     _rate("camera_rate", 10.0, "camera rate (0 = no camera)"),
+    ParamDef("camera_priority", "int", 0, "the camera process under SCHED_FIFO at this priority, as a camera "
+             "driver's thread (below the physics and the control loops; 0: the normal policy)",
+             range=Range(0, 44), read_only=True),
     _rate("clock_rate", 1000.0, "/clock rate under use_sim_time", lo=1.0),
     ParamDef("command_timeout", "float", 0.1, "the arm stops this long after the last /cmd_twist; a command "
              "stamped further from the clock is dropped", "s", range=Range(0.005, 1.0), read_only=True),

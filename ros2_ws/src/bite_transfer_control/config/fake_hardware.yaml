@@ -16,6 +16,8 @@ fake_hardware:
     mouth_rate: 50.0
     # camera rate (0 = no camera) [Hz]; in [0, 10000]; divides physics_rate; read-only (set at start)
     camera_rate: 10.0
+    # the camera process under SCHED_FIFO at this priority, as a camera driver's thread (below the physics and the control loops; 0: the normal policy); in [0, 44]; read-only (set at start)
+    camera_priority: 0
     # /clock rate under use_sim_time [Hz]; in (1, 10000]; divides physics_rate; read-only (set at start)
     clock_rate: 1000.0
     # the arm stops this long after the last /cmd_twist; a command stamped further from the clock is dropped [s]; in [0.005, 1]; read-only (set at start)

@@ -28,8 +28,11 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("open_ratio", "float", 0.15, "inner-lip gap / mouth-corner width above which the mouth is open",
              range=Range(0.0, 1.0, "()")),
     ParamDef("occlusion_bridge", "float", 0.0, "a frame without the face or the mouth (the fork in front of it) "
-             "this soon after a good one is bridged by the filter's prediction (0: never; at most 2 camera "
-             "periods take effect: the filter predicts no further)", "s", range=Range(0.0, 2.0)),
+             "this soon after a good one is bridged by the filter's prediction (held after 2 camera periods; "
+             "0: never)", "s", range=Range(0.0, 2.0)),
+    ParamDef("max_innovation", "float", 0.0, "a mouth measured farther than this from the filter's prediction "
+             "is not taken (a frame without the mouth: see occlusion_bridge); 0: every measurement is taken", "m",
+             range=Range(0.0, 0.5)),
     ParamDef("frame_timeout", "float", 0.5, "a frame stamped longer ago than this is stale (detected = false)", "s",
              range=Range(0.01, 10.0)),
     ParamDef("camera_rate", "float", 10.0, "the camera's frame rate: a frame is overdue after 1.5 periods (one is "
@@ -51,7 +54,7 @@ def build(values: dict) -> TrackerConfig:
     return TrackerConfig(T_base_camera=t_base_camera(values), mouth_width=values["mouth_width"],
                          mouth_height=values["mouth_height"], depth_range=(values["min_depth"], values["max_depth"]),
                          open_ratio=values["open_ratio"], frame_timeout=values["frame_timeout"],
-                         occlusion_bridge=values["occlusion_bridge"],
+                         occlusion_bridge=values["occlusion_bridge"], max_innovation=values["max_innovation"],
                          camera_rate=values["camera_rate"], max_faces=values["max_faces"],
                          alpha=values["filter_alpha"], beta=values["filter_beta"])
 

@@ -17,8 +17,13 @@ several, the mouth frame from the landmarks and the depth (``mouth_estimation``)
   timeouts), not by "not detected", which a consumer must take as "the person turned away";
 * with ``occlusion_bridge`` > 0, a frame in which the face or the mouth is not found (the fork and
   the food in front of the face from the camera's side, near the mouth) within that time of the
-  last good estimate is bridged by the filter's prediction at its stamp (``bridged``, confidence
-  halved, the reason kept); after that, ``detected = false``.  0 (the default): never.
+  last good estimate is bridged by the filter's prediction at its stamp, held where it is after the
+  filter's horizon of two camera periods (``bridged``, confidence halved, the reason kept); after
+  that, ``detected = false``.  0 (the default): never;
+* with ``max_innovation`` > 0, a measurement farther than that from the filter's prediction (the
+  fork hiding part of the face shifts the landmarks by centimetres) is not taken: it counts as a
+  frame without the mouth (above).  Once the prediction is too old to predict, the next
+  measurement is taken as it is (a head that really moved is found again, after a gap).
 
 Units: m, s, rad, px.  Poses (4, 4) in base.
 """
@@ -60,6 +65,7 @@ class TrackerConfig:
     alpha: float = 0.7
     beta: float = 0.4
     occlusion_bridge: float = 0.0  # [s] a face or mouth not found this soon after a good one is predicted
+    max_innovation: float = 0.0    # [m] a measurement this far from the prediction is not taken (0: any is)
 
     def __post_init__(self):
         validate_transforms(np.asarray(self.T_base_camera, dtype=float), "T_base_camera")
@@ -74,8 +80,10 @@ class TrackerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be > 0, got {v!r}")
-        if not (math.isfinite(self.occlusion_bridge) and self.occlusion_bridge >= 0.0):
-            raise ValueError(f"occlusion_bridge: must be >= 0, got {self.occlusion_bridge!r}")
+        for name in ("occlusion_bridge", "max_innovation"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name}: must be >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -125,7 +133,8 @@ class MouthTracker:
         """A frame without a usable face: bridged within ``occlusion_bridge`` of the last good one, else lost."""
         c = self.config
         if self._good is not None and 0.0 <= stamp - self._good[0] <= c.occlusion_bridge:
-            predicted = self.filter.predict(stamp)
+            # the constant-velocity prediction for up to the filter's horizon (2 periods), then held there
+            predicted = self.filter.predict(min(stamp, self._good[0] + 2.0 / c.camera_rate))
             if predicted is not None:
                 _, _, is_open, conf = self._good
                 return MouthReport(True, predicted, stamp, is_open, 0.5 * conf, c.mouth_width, c.mouth_height,
@@ -157,7 +166,15 @@ class MouthTracker:
         if not est.ok:
             timings["total"] = time.perf_counter() - t0
             return self._not_found(stamp, est.reason, timings)
-        t = self.filter.update(stamp, to_base(est, c.T_base_camera))
+        measured = to_base(est, c.T_base_camera)
+        if c.max_innovation > 0.0:
+            predicted = self.filter.predict(stamp)
+            off = math.inf if predicted is None else float(np.linalg.norm(measured[:3, 3] - predicted[:3, 3]))
+            if predicted is not None and off > c.max_innovation:
+                timings["total"] = time.perf_counter() - t0
+                return self._not_found(stamp, f"the mouth measured {off * 1e3:.0f} mm from its prediction (gate "
+                                       f"{c.max_innovation * 1e3:.0f} mm): the face partly hidden?", timings)
+        t = self.filter.update(stamp, measured)
         timings["total"] = time.perf_counter() - t0
         self._good = (stamp, t, est.is_open, float(est.confidence))
         return MouthReport(True, t, stamp, est.is_open, float(est.confidence), c.mouth_width, c.mouth_height,

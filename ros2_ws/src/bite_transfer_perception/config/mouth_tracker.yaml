@@ -18,8 +18,10 @@ mouth_tracker:
     max_depth: 1.5
     # inner-lip gap / mouth-corner width above which the mouth is open; in (0, 1)
     open_ratio: 0.15
-    # a frame without the face or the mouth (the fork in front of it) this soon after a good one is bridged by the filter's prediction (0: never; at most 2 camera periods take effect: the filter predicts no further) [s]; in [0, 2]
+    # a frame without the face or the mouth (the fork in front of it) this soon after a good one is bridged by the filter's prediction (held after 2 camera periods; 0: never) [s]; in [0, 2]
     occlusion_bridge: 0.0
+    # a mouth measured farther than this from the filter's prediction is not taken (a frame without the mouth: see occlusion_bridge); 0: every measurement is taken [m]; in [0, 0.5]
+    max_innovation: 0.0
     # a frame stamped longer ago than this is stale (detected = false) [s]; in [0.01, 10]
     frame_timeout: 0.5
     # the camera's frame rate: a frame is overdue after 1.5 periods (one is bridged by the filter); the offered QoS deadline is 2 periods [Hz]; in [0.5, 120]; read-only (set at start)

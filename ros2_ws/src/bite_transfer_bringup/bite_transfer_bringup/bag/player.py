@@ -10,6 +10,10 @@ offered, so that a subscriber requesting a deadline still matches).  Before the 
 
     player = Player(node, "bag_dir", rate=2.0, topics=["/sim/mouth_state"])
     counts = player.play()    # blocks; player.stop() from another thread (or a signal) ends it
+
+With ``clock`` [Hz] (``ros2 bag play --clock``) it also publishes /clock (rosgraph_msgs/Clock) on
+the bag's timeline, from before the first message on: nodes run with ``use_sim_time`` then see the
+recording's time, so that stamps in the bag are as fresh to them as they were when recorded.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from collections.abc import Sequence
 
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
 
 from bite_transfer_bringup.bag.bagfile import (
     BagError,
@@ -47,7 +53,7 @@ class Player:
     needs no spinning to publish."""
 
     def __init__(self, node: Node, bag_dir: str | os.PathLike, rate: float = 1.0, topics: Sequence[str] | None = None,
-                 loop: bool = False, start_offset: float = 0.0, discovery_timeout: float = 2.0):
+                 loop: bool = False, start_offset: float = 0.0, discovery_timeout: float = 2.0, clock: float = 0.0):
         self.node = node
         self.bag_dir = bag_dir
         self.info = open_bag(bag_dir)
@@ -67,6 +73,26 @@ class Player:
         self.position_s = 0.0                           # [s] bag time played, from the bag's start
         self.waiting = False                            # waiting for subscribers (before the first message)
         self._stop = threading.Event()
+        if not (clock == 0.0 or 1.0 <= clock <= 1000.0):
+            raise BagError(f"--clock: a rate in [1, 1000] Hz (0: no /clock), got {clock!r}")
+        self.clock_rate = float(clock)
+        self._clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=10)) if clock else None
+        self._timeline: tuple[float, int] | None = None  # (monotonic origin, bag ns at it) while playing
+
+    def bag_time_ns(self) -> int:
+        """The bag time [ns] the playback is at now (the start while waiting for subscribers)."""
+        if self._timeline is None:
+            return self.info.start_ns + int(self.start_offset * 1e9)
+        t0, origin_ns = self._timeline
+        return origin_ns + int((time.monotonic() - t0) * self.rate * 1e9)
+
+    def _publish_clock(self) -> None:
+        period = 1.0 / self.clock_rate
+        while not self._stop.wait(period):
+            ns = self.bag_time_ns()
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+            self._clock_pub.publish(msg)
 
     def wait_for_subscribers(self, timeout: float | None = None) -> bool:
         """Wait until every publisher has a subscriber (True), at most ``timeout`` [s] (False)."""
@@ -84,6 +110,18 @@ class Player:
         ``loop``) or :meth:`stop`; {topic: messages published}."""
         if not self.publishers:
             return {}
+        ticker = None
+        if self._clock_pub is not None:
+            ticker = threading.Thread(target=self._publish_clock, daemon=True)
+            ticker.start()
+        try:
+            return self._play()
+        finally:
+            if ticker is not None:
+                self._stop.set()
+                ticker.join(1.0)
+
+    def _play(self) -> dict[str, int]:
         self.waiting = True
         self.wait_for_subscribers()
         self.waiting = False
@@ -92,6 +130,7 @@ class Player:
             messages = read_messages(self.bag_dir, self.topics, self.start_offset, decode=False)
             first = next(messages, None)  # the bag is opened before the clock starts
             t0 = time.monotonic()
+            self._timeline = (t0, origin_ns)
             for m in itertools.chain([first] if first is not None else [], messages):
                 delay = t0 + (m.timestamp_ns - origin_ns) / 1e9 / self.rate - time.monotonic()
                 if delay > 0 and self._stop.wait(delay):
@@ -118,3 +157,6 @@ class Player:
                 pub.wait_for_all_acked(Duration(nanoseconds=int(ack_timeout * 1e9)))
             self.node.destroy_publisher(pub)
         self.publishers = {}
+        if self._clock_pub is not None:
+            self.node.destroy_publisher(self._clock_pub)
+            self._clock_pub = None

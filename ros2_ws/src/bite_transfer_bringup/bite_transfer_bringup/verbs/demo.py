@@ -63,7 +63,7 @@ class DemoVerb:
         parser.add_argument("--pose-on-fork", nargs=7, type=float, default=None,
                             metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"), help="the food's pose on the fork [m]")
         parser.add_argument("--method", default="ce", choices=METHODS)
-        parser.add_argument("--max-bites", type=int, default=4)
+        parser.add_argument("--max-bites", type=int, default=6, help="at most this many bites (default 6)")
         parser.add_argument("--head-motion", nargs=4, type=float, default=(0.0, 0.01, 0.005, 20.0),
                             metavar=("AX", "AY", "AZ", "PERIOD"),
                             help="slow head motion: amplitude along base x y z [m] and period [s] (0 = still)")

@@ -63,7 +63,8 @@ class FakeHardware(Node):
         self.out = FakeHardwarePublishers(self, cfg)
         self.camera = None
         if cfg.rates.camera > 0:
-            self.camera = CameraProcess(cfg.camera, on_error=self.get_logger().error)
+            self.camera = CameraProcess(cfg.camera, on_error=self.get_logger().error,
+                                        priority=values["camera_priority"])
             self.out.camera_process = self.camera
             self.camera.start()
         self.loop = SimLoop(lambda: SimWorld(cfg.world, food, t_fork_food, cfg.person, q0=cfg.home, seed=cfg.seed),

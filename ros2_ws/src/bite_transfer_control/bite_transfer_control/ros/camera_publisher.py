@@ -49,12 +49,16 @@ def camera_info_msg(camera, stamp):
     return msg
 
 
-def camera_main(conn, camera) -> None:
-    """The child: a node that renders every snapshot it is sent and publishes the images."""
+def camera_main(conn, camera, priority: int = 0) -> None:
+    """The child: a node that renders every snapshot it is sent and publishes the images; under the
+    normal policy, or SCHED_FIFO ``priority`` (a camera driver's thread, below the physics and the
+    control loops, so that the frames the mouth tracker needs come on time on a loaded machine)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; the pipe's end ends us
-    from bite_transfer_core.realtime import set_normal
+    from bite_transfer_core.realtime import set_fifo, set_normal
 
     set_normal()  # a 25 ms render must not preempt the physics or a real-time control loop
+    if priority:
+        set_fifo(priority)
     import rclpy
     from bite_transfer_core.ros.time import split_seconds
     from builtin_interfaces.msg import Time
@@ -109,8 +113,9 @@ def camera_main(conn, camera) -> None:
 class CameraProcess:
     """The parent's handle on the camera child; implements what the physics loop needs."""
 
-    def __init__(self, camera, on_error=print, startup_timeout: float = 60.0):
+    def __init__(self, camera, on_error=print, startup_timeout: float = 60.0, priority: int = 0):
         self.camera = camera
+        self.priority = int(priority)
         self._on_error = on_error
         self._startup_timeout = startup_timeout
         self._ctx = mp.get_context("spawn")
@@ -126,7 +131,8 @@ class CameraProcess:
 
     def start(self) -> None:
         parent, child = self._ctx.Pipe()
-        self._proc = self._ctx.Process(target=camera_main, args=(child, self.camera), name="fake_hardware_camera",
+        self._proc = self._ctx.Process(target=camera_main, args=(child, self.camera, self.priority),
+                                       name="fake_hardware_camera",
                                        daemon=True)
         self._proc.start()
         child.close()

@@ -1,0 +1,206 @@
+"""The feeding coordinator and the demo on the whole graph (issue 13), as separate processes.
+
+* ``bite-transfer demo`` (a shorter variant: passive perception) feeds a carrot: at least two
+  bites, the food volume down by 80 % or more (the fake hardware's truth), the peak contact force
+  under the hard limit, every stage reported, summary.json and the pictures written, and no
+  process of the graph left afterwards.
+* On one graph (bringup's Graph, passive perception): an invalid goal is INVALID with the field
+  named; a part's failure (the food not found: food_perception's min_points out of reach) ends the
+  goal ABORTED with that part's status and message and the arm still; a cancel during the transfer
+  stops the arm and backs out (CANCELED, the fork back near where it started).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import psutil
+import pytest
+from rosproc import ROOT
+
+DOMAIN = 1 + (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 60) % 101
+ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+       "PYTHONUNBUFFERED": "1"}
+STAGES = ("start", "calibrate", "perceive", "mouth", "plan", "execute", "bite", "back_out", "done")
+
+
+def graph_pids() -> set[int]:
+    """Processes running one of the workspace's node executables."""
+    out = set()
+    for p in psutil.process_iter(["pid", "cmdline"]):
+        cmd = " ".join(p.info["cmdline"] or [])
+        if "/lib/bite_transfer_" in cmd and p.info["pid"] != os.getpid():
+            out.add(p.info["pid"])
+    return out
+
+
+@pytest.mark.control_graph
+def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
+    before = graph_pids()
+    out = tmp_path / "demo"
+    t0 = time.monotonic()
+    proc = subprocess.run([os.path.join(ROOT, ".venv", "bin", "bite-transfer"), "demo", "--out", str(out),
+                           "--passive", "--max-bites", "6"], env=ENV, capture_output=True, text=True, timeout=600)
+    wall = time.monotonic() - t0
+    print(proc.stdout[-4000:], proc.stderr[-2000:])
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    s = json.load(open(out / "summary.json"))
+    print(f"demo: {wall:.0f} s, {s['bites_taken']} bites, truth {s['true_initial_volume'] * 1e6:.2f} -> "
+          f"{s['true_remaining_volume'] * 1e6:.2f} cm^3, peak force {s['peak_force']:.2f} N")
+    assert s["status"] == "SUCCEEDED"
+    assert s["bites_taken"] >= 2
+    assert s["true_remaining_volume"] <= 0.2 * s["true_initial_volume"]
+    assert s["remaining_volume"] <= 0.2 * s["initial_volume"]
+    assert 0.0 < s["peak_force"] < s["hard_limit"]
+    seen = {st["stage"] for st in s["stages"]}
+    assert set(STAGES) <= seen, f"stages not reported: {set(STAGES) - seen}"
+    for b in s["bites"]:
+        assert b["plan"]["waypoints"] >= 2 and b["planning_time"] > 0.0
+        assert b["volume_after"] < b["volume_before"]
+        assert all(v >= 0.0 for v in b["durations"].values())
+    names = set(os.listdir(out))
+    assert {"summary.json", "force.png", "bite_1.png", "bite_2.png"} <= names
+    assert any(n.startswith("frame_") for n in names)
+    assert all(os.path.getsize(out / n) > 10_000 for n in names if n.endswith(".png"))
+    time.sleep(1.0)
+    assert not (graph_pids() - before), f"processes left: {graph_pids() - before}"
+
+
+@pytest.fixture(scope="module")
+def feeding_graph(tmp_path_factory):
+    """The feeding graph (passive perception, the head still), this process's node and a /feed client."""
+    os.environ.update({"ROS_DOMAIN_ID": str(DOMAIN + 1)})
+    import rclpy
+    from bite_transfer_bringup.demo_record import DemoWatcher
+    from bite_transfer_bringup.supervisor import Graph
+    from bite_transfer_msgs.action import Feed
+    from rclpy.action import ActionClient
+
+    overrides = {"fake_hardware": {"head_motion_amplitude": [0.0, 0.0, 0.0], "head_motion_period": 0.0},
+                 "food_perception": {"active": False, "passive_window": 1.5}}
+    graph = Graph(None, overrides=overrides, log_dir=str(tmp_path_factory.mktemp("feeding_logs")),
+                  kill_with_parent=False)
+    rclpy.init()
+    watcher = None
+    try:
+        graph.start()
+        graph.wait_ready()
+        watcher = DemoWatcher(rclpy)
+        client = ActionClient(watcher.node, Feed, "/feed")
+        assert client.wait_for_server(timeout_sec=30.0)
+        time.sleep(1.0)
+        yield graph, watcher, client
+    finally:
+        if watcher is not None:
+            watcher.close()
+        rclpy.try_shutdown()
+        graph.stop()
+        os.environ["ROS_DOMAIN_ID"] = ENV["ROS_DOMAIN_ID"] if "ROS_DOMAIN_ID" not in os.environ else \
+            os.environ["ROS_DOMAIN_ID"]
+
+
+def _run_goal(watcher, client, goal, on_stage=None, timeout: float = 300.0):
+    from bite_transfer_bringup.feeding_demo import wait
+
+    stages = []
+
+    def feedback(msg) -> None:
+        stages.append((time.monotonic(), msg.feedback.stage))
+    handle = wait(watcher.on_executor(lambda: client.send_goal_async(goal, feedback_callback=feedback)), 30.0, "goal")
+    assert handle.accepted
+    result = watcher.on_executor(handle.get_result_async)
+    end = time.monotonic() + timeout
+    while not result.done():
+        assert time.monotonic() < end, f"no result within {timeout} s (stages {stages})"
+        if on_stage is not None and on_stage(stages, handle):
+            on_stage = None
+        time.sleep(0.02)
+    return result.result().result, stages
+
+
+def _set(node, target: str, **values):
+    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_control.ros.control_graph import parameter
+    from rcl_interfaces.srv import SetParameters
+
+    cli = node.create_client(SetParameters, f"/{target}/set_parameters")
+    assert cli.wait_for_service(timeout_sec=10.0)
+    res = wait(cli.call_async(SetParameters.Request(parameters=[parameter(k, v) for k, v in values.items()])),
+               10.0, "set_parameters")
+    assert all(r.successful for r in res.results), [r.reason for r in res.results]
+
+
+def _int_parameter(name: str, value: int):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+
+    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value))
+
+
+@pytest.mark.control_graph
+def test_invalid_goal_and_a_failing_part(feeding_graph):
+    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_msgs.action import Feed
+    from rcl_interfaces.srv import SetParameters
+
+    graph, watcher, client = feeding_graph
+    res, _ = _run_goal(watcher, client, Feed.Goal(max_bites=99))
+    assert res.status == Feed.Result.INVALID and "max_bites" in res.message
+    res, _ = _run_goal(watcher, client, Feed.Goal(method="teleport"))
+    assert res.status == Feed.Result.INVALID and "method" in res.message
+    # the food perception cannot find the food: its status and message end the goal
+    cli = watcher.node.create_client(SetParameters, "/food_perception/set_parameters")
+    assert cli.wait_for_service(timeout_sec=10.0)
+    for value in (100000, 80):
+        r = wait(cli.call_async(SetParameters.Request(parameters=[_int_parameter("min_points", value)])), 10.0, "set")
+        assert r.results[0].successful, r.results[0].reason
+        if value == 100000:
+            res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1))
+            print(res.message)
+            assert res.status == Feed.Result.ABORTED
+            assert res.stage == "perceive" and "NO_FOOD_DETECTED" in res.message, res.message
+            assert res.bites == 0 and [s for _, s in stages][-1] == "perceive"
+    assert all(graph.alive().values())
+
+
+@pytest.mark.control_graph
+def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
+    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_msgs.action import Feed
+
+    graph, watcher, client = feeding_graph
+    canceled = {}
+
+    def cancel_in_transfer(stages, handle) -> bool:
+        if stages and stages[-1][1] == "execute" and time.monotonic() - stages[-1][0] > 1.0:
+            with watcher.lock:
+                canceled["fork"] = np.array(watcher.poses[-1][1][:3])
+                canceled["start"] = np.array(next(p for t, p in reversed(watcher.poses)
+                                                  if t < stages[-1][0])[:3])
+            canceled["t"] = time.monotonic()
+            wait(watcher.on_executor(handle.cancel_goal_async), 10.0, "cancel")
+            return True
+        return False
+    res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1), on_stage=cancel_in_transfer)
+    print(res.message, [s for _, s in stages])
+    assert canceled, f"the transfer never started: {res.message}"
+    assert res.status == Feed.Result.CANCELED and "backed out" in res.message, res.message
+    assert "back_out" in [s for t, s in stages if t >= canceled["t"]]
+    with watcher.lock:
+        end = np.array(watcher.poses[-1][1][:3])
+    moved = np.linalg.norm(canceled["fork"] - canceled["start"])
+    back = np.linalg.norm(end - canceled["start"])
+    print(f"cancel: the fork {moved * 1e3:.0f} mm into the transfer, {back * 1e3:.0f} mm from its start after")
+    assert moved > 0.01
+    assert np.linalg.norm(end - canceled["start"]) < 0.03
+    assert all(graph.alive().values())
+    assert math.isfinite(res.remaining_volume)
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v", "-s"]))
