@@ -88,6 +88,13 @@ class Spinner:
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
+    def on_executor(self, fn):
+        """fn() run on the executor (its future's result): an ActionClient's goal and result requests
+        sent from another thread can have their answers dropped (demo_record.DemoWatcher.on_executor)."""
+        task = self.executor.create_task(fn)
+        self.executor.wake()
+        return _wait(task, 10.0, "the executor")
+
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
@@ -122,8 +129,8 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
                 raise RuntimeError(f"no {c._action_name} server")
         time.sleep(1.0)
         progress(f"[{name}] calibrating the F/T sensor")
-        h = _wait(cal.send_goal_async(CalibrateFT.Goal()), 10.0, "/calibrate_ft")
-        res = _wait(h.get_result_async(), 120.0, "/calibrate_ft").result
+        h = _wait(spin.on_executor(lambda: cal.send_goal_async(CalibrateFT.Goal())), 10.0, "/calibrate_ft")
+        res = _wait(spin.on_executor(h.get_result_async), 120.0, "/calibrate_ft").result
         if res.status != 0:
             raise RuntimeError(f"calibration failed: {res.message}")
         recorder = Recorder(node, bag_dir, list(SENSOR_TOPICS + OUTPUT_TOPICS), compress="zstd", wait_s=10.0)
@@ -134,8 +141,9 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
         def on_feedback(msg) -> None:
             marks.setdefault(msg.feedback.stage, time.time_ns())
         progress(f"[{name}] recording one /feed goal")
-        handle = _wait(feed.send_goal_async(Feed.Goal(max_bites=1), feedback_callback=on_feedback), 10.0, "/feed")
-        result_future = handle.get_result_async()
+        handle = _wait(spin.on_executor(lambda: feed.send_goal_async(Feed.Goal(max_bites=1),
+                                                                      feedback_callback=on_feedback)), 10.0, "/feed")
+        result_future = spin.on_executor(handle.get_result_async)
         end = time.monotonic() + 120.0
         while "execute" not in marks and not result_future.done() and time.monotonic() < end:
             time.sleep(0.05)
