@@ -1,6 +1,6 @@
 """The feeding coordinator and the demo on the whole graph (issue 13), as separate processes.
 
-* ``bite-transfer demo`` (a shorter variant: passive perception) feeds a carrot: at least two
+* ``bite-transfer demo`` (as ``make demo`` runs it) feeds a carrot: at least two
   bites, the food volume down by 80 % or more (the fake hardware's truth), the peak contact force
   under the hard limit, every stage reported, summary.json and the pictures written, and no
   process of the graph left afterwards.
@@ -46,7 +46,7 @@ def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
     out = tmp_path / "demo"
     t0 = time.monotonic()
     proc = subprocess.run([os.path.join(ROOT, ".venv", "bin", "bite-transfer"), "demo", "--out", str(out),
-                           "--passive", "--max-bites", "6"], env=ENV, capture_output=True, text=True, timeout=600)
+                           "--max-bites", "6"], env=ENV, capture_output=True, text=True, timeout=600)
     wall = time.monotonic() - t0
     print(proc.stdout[-4000:], proc.stderr[-2000:])
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -74,8 +74,10 @@ def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
 
 @pytest.fixture(scope="module")
 def feeding_graph(tmp_path_factory):
-    """The feeding graph (passive perception, the head still), this process's node and a /feed client."""
-    os.environ.update({"ROS_DOMAIN_ID": str(DOMAIN + 1)})
+    """The feeding graph (passive perception, the head still), this process's node and a /feed client
+    (on a domain of its own: this process's rclpy and the graph's nodes read it from the environment)."""
+    saved = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(1 + DOMAIN % 101)
     import rclpy
     from bite_transfer_bringup.demo_record import DemoWatcher
     from bite_transfer_bringup.supervisor import Graph
@@ -101,8 +103,10 @@ def feeding_graph(tmp_path_factory):
             watcher.close()
         rclpy.try_shutdown()
         graph.stop()
-        os.environ["ROS_DOMAIN_ID"] = ENV["ROS_DOMAIN_ID"] if "ROS_DOMAIN_ID" not in os.environ else \
-            os.environ["ROS_DOMAIN_ID"]
+        if saved is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = saved
 
 
 def _run_goal(watcher, client, goal, on_stage=None, timeout: float = 300.0):

@@ -219,15 +219,17 @@ class GraphParts:
             raise PartFailed(status_name(ExecuteBite.Result, res.status), res.message)
 
     def execute(self, plan, mouth) -> None:
+        self._transfer_start = time.monotonic()  # (the person may bite before the goal's result is in)
         self._follow(plan, mouth, False, "/execute_bite (trajectory_follower)")
 
     def wait_bite(self, mouth, timeout: float) -> bool:
         t0 = time.monotonic()
+        since = getattr(self, "_transfer_start", t0)  # a bite event since the transfer began counts
         while time.monotonic() - t0 < timeout:
             if self.cancel_requested:
                 raise Canceled()
             self.drain_force()
-            if self.monitor.pull > self.s.pull_force or any(t >= t0 for t in self._bites):
+            if self.monitor.pull > self.s.pull_force or any(t >= since for t in self._bites):
                 return True
             time.sleep(WAIT_STEP)
         return False
