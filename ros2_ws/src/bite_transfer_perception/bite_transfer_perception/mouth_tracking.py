@@ -20,10 +20,10 @@ several, the mouth frame from the landmarks and the depth (``mouth_estimation``)
   last good estimate is bridged by the filter's prediction at its stamp, held where it is after the
   filter's horizon of two camera periods (``bridged``, confidence halved, the reason kept); after
   that, ``detected = false``.  0 (the default): never;
-* with ``max_innovation`` > 0, a measurement farther than that from the filter's prediction (the
-  fork hiding part of the face shifts the landmarks by centimetres) is not taken: it counts as a
-  frame without the mouth (above).  Once the prediction is too old to predict, the next
-  measurement is taken as it is (a head that really moved is found again, after a gap).
+* with ``max_innovation`` > 0, a measurement farther than that from the filter's (held) prediction
+  (the fork hiding part of the face shifts the landmarks by centimetres) is not taken: it counts as
+  a frame without the mouth (above).  Once the bridge has run out, the next measurement is taken
+  as it is (a head that really moved is found again, after ``detected = false``).
 
 Units: m, s, rad, px.  Poses (4, 4) in base.
 """
@@ -129,12 +129,20 @@ class MouthTracker:
         stamp, t, is_open, _ = self._good
         return MouthReport(False, t, stamp, is_open, 0.0, c.mouth_width, c.mouth_height, reason, timings=timings or {})
 
+    def _held(self, stamp: float) -> np.ndarray | None:
+        """The filter's prediction at ``stamp``, held after its horizon (2 periods), within the larger of
+        that horizon and ``occlusion_bridge`` of the last good estimate; None farther on."""
+        c = self.config
+        horizon = 2.0 / c.camera_rate
+        if self._good is None or not 0.0 <= stamp - self._good[0] <= max(horizon, c.occlusion_bridge):
+            return None
+        return self.filter.predict(min(stamp, self._good[0] + horizon))
+
     def _not_found(self, stamp: float, reason: str, timings: dict) -> MouthReport:
         """A frame without a usable face: bridged within ``occlusion_bridge`` of the last good one, else lost."""
         c = self.config
         if self._good is not None and 0.0 <= stamp - self._good[0] <= c.occlusion_bridge:
-            # the constant-velocity prediction for up to the filter's horizon (2 periods), then held there
-            predicted = self.filter.predict(min(stamp, self._good[0] + 2.0 / c.camera_rate))
+            predicted = self._held(stamp)
             if predicted is not None:
                 _, _, is_open, conf = self._good
                 return MouthReport(True, predicted, stamp, is_open, 0.5 * conf, c.mouth_width, c.mouth_height,
@@ -168,7 +176,7 @@ class MouthTracker:
             return self._not_found(stamp, est.reason, timings)
         measured = to_base(est, c.T_base_camera)
         if c.max_innovation > 0.0:
-            predicted = self.filter.predict(stamp)
+            predicted = self._held(stamp)
             off = math.inf if predicted is None else float(np.linalg.norm(measured[:3, 3] - predicted[:3, 3]))
             if predicted is not None and off > c.max_innovation:
                 timings["total"] = time.perf_counter() - t0

@@ -76,6 +76,7 @@ class GraphParts:
         self._force = PolledSubscription(node, WrenchStamped, "/ft_sensor/compensated", best_effort(100), raw=True)
         self.cancel_requested = False
         self._active = None  # the running ExecuteBite goal's handle
+        self._transfer_start = 0.0  # [s, monotonic] the last transfer's start
 
     # --- the readers --------------------------------------------------------------------
     def latest(self, topic: str, max_age: float):
@@ -224,7 +225,7 @@ class GraphParts:
 
     def wait_bite(self, mouth, timeout: float) -> bool:
         t0 = time.monotonic()
-        since = getattr(self, "_transfer_start", t0)  # a bite event since the transfer began counts
+        since = self._transfer_start  # a bite event since the transfer began counts
         while time.monotonic() - t0 < timeout:
             if self.cancel_requested:
                 raise Canceled()
