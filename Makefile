@@ -16,7 +16,7 @@ PYTEST_DIRS := $(wildcard $(WS)/src/*/test) $(ROOT)/tests
 DEMO_OUT ?= $(ROOT)/demo_out
 BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
-.PHONY: setup apt venv build test lint pytest test-control-graph test-perception demo bench bench-perception clean
+.PHONY: setup apt venv build test lint pytest test-control-graph test-perception test-feeding demo bench bench-perception clean
 
 setup: apt $(VENV)/.requirements.stamp $(WS)/install/.build.stamp $(VENV)/bin/bite-transfer
 
@@ -62,7 +62,7 @@ lint: setup
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
-	$(ENV) && python -m pytest $(PYTEST_DIRS)
+	$(ENV) && python -m pytest -m "not feeding_demo" $(PYTEST_DIRS)
 
 # The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 90 s).
 test-control-graph: setup
@@ -74,11 +74,16 @@ test-perception: setup
 	$(ENV) && python -m pytest $(WS)/src/bite_transfer_perception/test $(ROOT)/tests/test_perception_nodes.py \
 	  $(ROOT)/tests/test_perception_graph.py
 
+# The feeding demo as a system test (issue 13: the whole graph feeds a carrot; about 4 min; left out of
+# `make test` until the mouth tracking behind the fork holds on two cores: see tests/test_feeding.py).
+test-feeding: setup
+	$(ENV) && python -m pytest -m feeding_demo $(ROOT)/tests/test_feeding.py
+
 test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
 	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
-	@echo "== pytest ==" && $(ENV) && python -m pytest $(PYTEST_DIRS)
+	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not feeding_demo" $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)

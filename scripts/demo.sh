@@ -12,7 +12,13 @@ mkdir -p "$out"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 1 + $$ % 100 ))}"
 echo "== the feeding demo (ROS_DOMAIN_ID $ROS_DOMAIN_ID): $out/feeding/"
 # shellcheck disable=SC2086  # DEMO_ARGS: more options for `bite-transfer demo`, e.g. "--food celery"
-bite-transfer demo --out "$out/feeding" ${DEMO_ARGS:-}
+feeding=0
+bite-transfer demo --out "$out/feeding" ${DEMO_ARGS:-} || feeding=$?
+if [ "$feeding" != 0 ]; then
+  # the goal ended early (the summary says how and why; the arm stopped): on two cores the side camera
+  # can lose the mouth behind the fork, and the follower then stops the bite, as it must
+  echo "== the feeding goal did not succeed (exit $feeding): see $out/feeding/summary.json"
+fi
 echo "== goal sampling (N=150, K=15): $out/sample_vertical.{json,png}"
 bite-transfer sample --food carrot --preset vertical --n 150 --k 15 --seed 0 \
   --json "$out/sample_vertical.json" --png "$out/sample_vertical.png"

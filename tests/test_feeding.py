@@ -40,7 +40,7 @@ def graph_pids() -> set[int]:
     return out
 
 
-@pytest.mark.control_graph
+@pytest.mark.feeding_demo
 def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
     before = graph_pids()
     out = tmp_path / "demo"

@@ -136,7 +136,8 @@ class MouthTracker:
         horizon = 2.0 / c.camera_rate
         if self._good is None or not 0.0 <= stamp - self._good[0] <= max(horizon, c.occlusion_bridge):
             return None
-        return self.filter.predict(min(stamp, self._good[0] + horizon))
+        # (just inside the horizon: the filter predicts nothing past it, to the last bit of a float)
+        return self.filter.predict(min(stamp, self._good[0] + 0.95 * horizon))
 
     def _not_found(self, stamp: float, reason: str, timings: dict) -> MouthReport:
         """A frame without a usable face: bridged within ``occlusion_bridge`` of the last good one, else lost."""

@@ -410,3 +410,28 @@ def test_occlusion_bridge(renderer, bridge):
         assert not late.detected and late.stamp == pytest.approx(0.2)  # the last good estimate's stamp
     finally:
         tracker.close()
+
+
+@pytest.mark.parametrize("gate", [0.0, 0.012])
+def test_innovation_gate(renderer, gate):
+    """A measurement 3 cm off the prediction (what the fork hiding part of the face did to the estimate)
+    is not taken with max_innovation: the held prediction is reported (bridged); without it, it is."""
+    cam = DEFAULT_CAMERA
+    tracker = MouthTracker(TrackerConfig(T_base_camera=cam.T_base_camera, camera_rate=10.0, occlusion_bridge=1.0,
+                                         max_innovation=gate))
+    try:
+        rgb, depth = renderer.render(default_snapshot("carrot", robot=renderer.robot))
+        for k in range(3):
+            good = tracker.process(0.1 * k, rgb, depth, cam.K, now=0.1 * k + 0.05)
+            assert good.detected and not good.bridged, good.reason
+        moved = _moved_mouth((0.03, 0.0, 0.0), 0.0)
+        rgb2, depth2 = renderer.render(default_snapshot("carrot", T_base_mouth=moved, robot=renderer.robot))
+        rep = tracker.process(0.3, rgb2, depth2, cam.K, now=0.35)
+        assert rep.detected
+        shift = float(np.linalg.norm(rep.T_base_mouth[:3, 3] - good.T_base_mouth[:3, 3]))
+        if gate:
+            assert rep.bridged and "from its prediction" in rep.reason and shift < 0.003, (rep.reason, shift)
+        else:
+            assert not rep.bridged and shift > 0.015, shift
+    finally:
+        tracker.close()
