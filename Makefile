@@ -75,9 +75,9 @@ test-perception: setup
 	  $(ROOT)/tests/test_perception_graph.py
 
 # The feeding demo as a system test (issue 13: the whole graph feeds a carrot; about 4 min; left out of
-# `make test` until the mouth tracking behind the fork holds on two cores: see tests/test_feeding.py).
+# `make test` until the mouth tracking behind the fork holds on two cores: see tests/test_feeding_graph.py).
 test-feeding: setup
-	$(ENV) && python -m pytest -m feeding_demo $(ROOT)/tests/test_feeding.py
+	$(ENV) && python -m pytest -m feeding_demo $(ROOT)/tests/test_feeding_graph.py
 
 test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
