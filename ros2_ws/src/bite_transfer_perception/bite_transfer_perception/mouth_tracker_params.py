@@ -33,6 +33,13 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("max_innovation", "float", 0.0, "a mouth measured farther than this from the filter's prediction "
              "is not taken (a frame without the mouth: see occlusion_bridge); 0: every measurement is taken", "m",
              range=Range(0.0, 0.5)),
+    ParamDef("fork_hold", "float", 0.0, "while the fork or the food (/ee_pose, /food_geometry) is in front of the "
+             "mouth in the image, the mouth is held (not measured) for at most this long after the last good "
+             "frame (0: off)", "s", range=Range(0.0, 60.0)),
+    ParamDef("occlusion_margin", "float", 0.03, "the mouth's image region for the fork check: its ellipse grown by "
+             "this", "m", range=Range(0.0, 0.2)),
+    ParamDef("occlusion_depth", "float", 0.15, "fork points at most this much nearer the camera than the mouth "
+             "count for the fork check", "m", range=Range(0.0, 1.0)),
     ParamDef("frame_timeout", "float", 0.5, "a frame stamped longer ago than this is stale (detected = false)", "s",
              range=Range(0.01, 10.0)),
     ParamDef("camera_rate", "float", 10.0, "the camera's frame rate: a frame is overdue after 1.5 periods (one is "
@@ -55,6 +62,8 @@ def build(values: dict) -> TrackerConfig:
                          mouth_height=values["mouth_height"], depth_range=(values["min_depth"], values["max_depth"]),
                          open_ratio=values["open_ratio"], frame_timeout=values["frame_timeout"],
                          occlusion_bridge=values["occlusion_bridge"], max_innovation=values["max_innovation"],
+                         fork_hold=values["fork_hold"], occlusion_margin=values["occlusion_margin"],
+                         occlusion_depth=values["occlusion_depth"],
                          camera_rate=values["camera_rate"], max_faces=values["max_faces"],
                          alpha=values["filter_alpha"], beta=values["filter_beta"])
 

@@ -20,6 +20,11 @@ several, the mouth frame from the landmarks and the depth (``mouth_estimation``)
   last good estimate is bridged by the filter's prediction at its stamp, held where it is after the
   filter's horizon of two camera periods (``bridged``, confidence halved, the reason kept); after
   that, ``detected = false``.  0 (the default): never;
+* with ``fork_hold`` > 0 and the fork's and the food's points given (``occluders``, base), a frame in
+  which some of them lie in front of the mouth (within ``occlusion_depth`` nearer the camera than
+  it) and inside its image region (the mouth ellipse grown by ``occlusion_margin``) is not measured:
+  the landmarks and the depth there are the fork's.  The estimate is held (the filter's prediction,
+  held after two periods; ``bridged``) for up to ``fork_hold`` after the last good one;
 * with ``max_innovation`` > 0, a measurement farther than that from the filter's (held) prediction
   (the fork hiding part of the face shifts the landmarks by centimetres) is not taken: it counts as
   a frame without the mouth (above).  Once the bridge has run out, the next measurement is taken
@@ -34,6 +39,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from bite_transfer_core.transforms import validate_transforms
 
@@ -66,6 +72,9 @@ class TrackerConfig:
     beta: float = 0.4
     occlusion_bridge: float = 0.0  # [s] a face or mouth not found this soon after a good one is predicted
     max_innovation: float = 0.0    # [m] a measurement this far from the prediction is not taken (0: any is)
+    fork_hold: float = 0.0         # [s] the mouth held this long at most while the fork is in front of it (0: off)
+    occlusion_margin: float = 0.03  # [m] the mouth's region grown by this for the fork check
+    occlusion_depth: float = 0.15  # [m] fork points at most this much nearer the camera than the mouth count
 
     def __post_init__(self):
         validate_transforms(np.asarray(self.T_base_camera, dtype=float), "T_base_camera")
@@ -80,7 +89,7 @@ class TrackerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name}: must be > 0, got {v!r}")
-        for name in ("occlusion_bridge", "max_innovation"):
+        for name in ("occlusion_bridge", "max_innovation", "fork_hold", "occlusion_margin", "occlusion_depth"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name}: must be >= 0, got {v!r}")
@@ -129,21 +138,44 @@ class MouthTracker:
         stamp, t, is_open, _ = self._good
         return MouthReport(False, t, stamp, is_open, 0.0, c.mouth_width, c.mouth_height, reason, timings=timings or {})
 
-    def _held(self, stamp: float) -> np.ndarray | None:
+    def _held(self, stamp: float, limit: float | None = None) -> np.ndarray | None:
         """The filter's prediction at ``stamp``, held after its horizon (2 periods), within the larger of
-        that horizon and ``occlusion_bridge`` of the last good estimate; None farther on."""
+        that horizon and ``occlusion_bridge`` (or ``limit``) of the last good estimate; None farther on."""
         c = self.config
         horizon = 2.0 / c.camera_rate
-        if self._good is None or not 0.0 <= stamp - self._good[0] <= max(horizon, c.occlusion_bridge):
+        limit = c.occlusion_bridge if limit is None else limit
+        if self._good is None or not 0.0 <= stamp - self._good[0] <= max(horizon, limit):
             return None
         # (just inside the horizon: the filter predicts nothing past it, to the last bit of a float)
         return self.filter.predict(min(stamp, self._good[0] + 0.95 * horizon))
 
-    def _not_found(self, stamp: float, reason: str, timings: dict) -> MouthReport:
-        """A frame without a usable face: bridged within ``occlusion_bridge`` of the last good one, else lost."""
+    def _fork_in_front(self, occluders: np.ndarray, K: np.ndarray) -> bool:
+        """Some of ``occluders`` (N, 3) [m, base] in front of the last good mouth in the image."""
         c = self.config
-        if self._good is not None and 0.0 <= stamp - self._good[0] <= c.occlusion_bridge:
-            predicted = self._held(stamp)
+        T_cam_base = np.linalg.inv(np.asarray(c.T_base_camera, float))
+        T_m = self._good[1]
+        a = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
+        ring = np.stack([(c.mouth_width / 2 + c.occlusion_margin) * np.cos(a),
+                         (c.mouth_height / 2 + c.occlusion_margin) * np.sin(a), np.zeros_like(a)], axis=1)
+        ring_c = (T_cam_base @ T_m @ np.c_[ring, np.ones(len(ring))].T).T[:, :3]
+        pts_c = (T_cam_base @ np.c_[occluders, np.ones(len(occluders))].T).T[:, :3]
+        mouth_z = float(np.mean(ring_c[:, 2]))
+        near = pts_c[(pts_c[:, 2] > 1e-3) & (pts_c[:, 2] < mouth_z) & (pts_c[:, 2] > mouth_z - c.occlusion_depth)]
+        if not len(near) or np.any(ring_c[:, 2] <= 1e-3):
+            return False
+        poly = (K @ ring_c.T).T
+        poly = (poly[:, :2] / poly[:, 2:3]).astype(np.float32)
+        uv = (K @ near.T).T
+        uv = uv[:, :2] / uv[:, 2:3]
+        return any(cv2.pointPolygonTest(poly, (float(u), float(v)), False) >= 0 for u, v in uv)
+
+    def _not_found(self, stamp: float, reason: str, timings: dict, limit: float | None = None) -> MouthReport:
+        """A frame without a usable face: bridged within ``occlusion_bridge`` (or ``limit``) [s] of the last
+        good one, else lost."""
+        c = self.config
+        limit = c.occlusion_bridge if limit is None else limit
+        if self._good is not None and 0.0 <= stamp - self._good[0] <= limit:
+            predicted = self._held(stamp, limit)
             if predicted is not None:
                 _, _, is_open, conf = self._good
                 return MouthReport(True, predicted, stamp, is_open, 0.5 * conf, c.mouth_width, c.mouth_height,
@@ -151,8 +183,9 @@ class MouthTracker:
                                    bridged=True, timings=timings)
         return self.lost(reason, timings)
 
-    def process(self, stamp: float, rgb, depth, K, now: float) -> MouthReport:
-        """The report of one frame stamped ``stamp`` [s], processed at ``now`` [s, the same clock]."""
+    def process(self, stamp: float, rgb, depth, K, now: float, occluders: np.ndarray | None = None) -> MouthReport:
+        """The report of one frame stamped ``stamp`` [s], processed at ``now`` [s, the same clock];
+        ``occluders`` (N, 3) [m, base]: the fork's and the food's points at the frame (see fork_hold)."""
         c = self.config
         t0 = time.perf_counter()
         self._last_out = max(self._last_out, stamp)
@@ -160,6 +193,9 @@ class MouthTracker:
         self._bridged = False
         if now - stamp > c.frame_timeout:
             return self.lost(f"stale frame: stamped {now - stamp:.2f} s ago (limit {c.frame_timeout:g} s)")
+        if (c.fork_hold > 0.0 and occluders is not None and len(occluders) and self._good is not None
+                and self._fork_in_front(np.asarray(occluders, float), np.asarray(K, float))):
+            return self._not_found(stamp, "held: the fork is in front of the mouth", {}, limit=c.fork_hold)
         faces = self.landmarker.detect(rgb)
         t1 = time.perf_counter()
         timings = {"landmarks": t1 - t0}

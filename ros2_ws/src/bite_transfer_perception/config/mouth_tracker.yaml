@@ -22,6 +22,12 @@ mouth_tracker:
     occlusion_bridge: 0.0
     # a mouth measured farther than this from the filter's prediction is not taken (a frame without the mouth: see occlusion_bridge); 0: every measurement is taken [m]; in [0, 0.5]
     max_innovation: 0.0
+    # while the fork or the food (/ee_pose, /food_geometry) is in front of the mouth in the image, the mouth is held (not measured) for at most this long after the last good frame (0: off) [s]; in [0, 60]
+    fork_hold: 0.0
+    # the mouth's image region for the fork check: its ellipse grown by this [m]; in [0, 0.2]
+    occlusion_margin: 0.03
+    # fork points at most this much nearer the camera than the mouth count for the fork check [m]; in [0, 1]
+    occlusion_depth: 0.15
     # a frame stamped longer ago than this is stale (detected = false) [s]; in [0.01, 10]
     frame_timeout: 0.5
     # the camera's frame rate: a frame is overdue after 1.5 periods (one is bridged by the filter); the offered QoS deadline is 2 periods [Hz]; in [0.5, 120]; read-only (set at start)

@@ -435,3 +435,27 @@ def test_innovation_gate(renderer, gate):
             assert not rep.bridged and shift > 0.015, shift
     finally:
         tracker.close()
+
+
+def test_fork_hold(renderer):
+    """Fork points in front of the mouth (between it and the camera): the frame is not measured, the
+    estimate is held (bridged) for fork_hold; points away from the mouth do not count."""
+    cam = DEFAULT_CAMERA
+    tracker = MouthTracker(TrackerConfig(T_base_camera=cam.T_base_camera, camera_rate=10.0, fork_hold=2.0))
+    try:
+        rgb, depth = renderer.render(default_snapshot("carrot", robot=renderer.robot))
+        for k in range(3):
+            good = tracker.process(0.1 * k, rgb, depth, cam.K, now=0.1 * k + 0.05)
+            assert good.detected and not good.bridged, good.reason
+        mouth = good.T_base_mouth[:3, 3]
+        to_cam = cam.T_base_camera[:3, 3] - mouth
+        in_front = mouth + 0.06 * to_cam / np.linalg.norm(to_cam) + np.random.default_rng(0).normal(0, 0.003, (50, 3))
+        blank = np.zeros_like(rgb)
+        held = tracker.process(0.3, blank, depth, cam.K, now=0.35, occluders=in_front)
+        assert held.detected and held.bridged and "fork is in front" in held.reason
+        late = tracker.process(2.5, blank, depth, cam.K, now=2.55, occluders=in_front)
+        assert not late.detected  # beyond fork_hold
+        far = tracker.process(0.4, blank, depth, cam.K, now=0.45, occluders=in_front + np.array([0.0, 0.0, 0.25]))
+        assert not far.detected and far.reason == "no face in the image"
+    finally:
+        tracker.close()

@@ -22,12 +22,17 @@ from collections import Counter
 
 import numpy as np
 from bite_transfer_core.frames import BASE_FRAME
+from bite_transfer_core.geometry.fork import fork_mesh
 from bite_transfer_core.ros import parameters as ros_params
 from bite_transfer_core.ros.main import run_node
 from bite_transfer_core.ros.messages import diagnostics_msg, pose_msg
+from bite_transfer_core.ros.polling import PolledSubscription
+from bite_transfer_core.ros.qos import LATCHED, best_effort
 from bite_transfer_core.ros.time import split_seconds
-from bite_transfer_msgs.msg import MouthState
+from bite_transfer_core.transforms import pose_to_matrix
+from bite_transfer_msgs.msg import FoodGeometry, MouthState
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -61,6 +66,12 @@ class MouthTrackerNode(Node):
         self._reason = None          # the last reason logged ("" = detected)
         self._stats = Counter()
         self._times: dict[str, list[float]] = {"landmarks": [], "total": [], "latency": []}
+        # the fork and the food, for fork_hold: /ee_pose polled at each frame, the food's vertices in fork_tip
+        self._fork_pts = np.asarray(fork_mesh().vertices, float)
+        self._food_pts = np.zeros((0, 3))
+        self._ee = PolledSubscription(self, PoseStamped, "/ee_pose", best_effort(1))
+        self._T_fork = None
+        self.create_subscription(FoodGeometry, "/food_geometry", self._on_food, LATCHED)
         self.camera = CameraSync(self, on_frame=self._on_frame)
         self.create_timer(period / 2.0, self._check_overdue)
         self.create_timer(1.0, self._diagnostics)
@@ -73,9 +84,31 @@ class MouthTrackerNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _on_food(self, msg: FoodGeometry) -> None:
+        v = np.array([[p.x, p.y, p.z] for p in msg.mesh.vertices], float).reshape(-1, 3)
+        p, o = msg.pose_on_fork.position, msg.pose_on_fork.orientation
+        q = np.array([o.x, o.y, o.z, o.w])
+        if len(v) and np.all(np.isfinite(v)) and abs(np.linalg.norm(q) - 1.0) < 1e-3:
+            T = pose_to_matrix(np.array([p.x, p.y, p.z]), q)
+            self._food_pts = v[:: max(1, len(v) // 200)] @ T[:3, :3].T + T[:3, 3]
+
+    def _occluders(self) -> np.ndarray | None:
+        """The fork's and the food's points in base now (None without a fork pose)."""
+        taken = self._ee.take_all()
+        if taken:
+            p, o = taken[-1].pose.position, taken[-1].pose.orientation
+            q = np.array([o.x, o.y, o.z, o.w])
+            if np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) < 1e-3:
+                self._T_fork = pose_to_matrix(np.array([p.x, p.y, p.z]), q)
+        if self._T_fork is None:
+            return None
+        pts = np.vstack([self._fork_pts, self._food_pts])
+        return pts @ self._T_fork[:3, :3].T + self._T_fork[:3, 3]
+
     def _on_frame(self, frame: Frame) -> None:
         try:
-            report = self.tracker.process(frame.stamp, frame.rgb, frame.depth, frame.K, self._now())
+            occluders = self._occluders() if self.tracker.config.fork_hold > 0.0 else None
+            report = self.tracker.process(frame.stamp, frame.rgb, frame.depth, frame.K, self._now(), occluders)
         except ValueError as exc:  # a malformed frame (intrinsics, sizes): report, go on
             self._stats["rejected frames"] += 1
             report = self.tracker.lost(f"frame refused: {exc}")
