@@ -26,8 +26,8 @@
 # the watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts 0.12 s (0.05 s on a
 # graph without the camera), the camera at 5 Hz, the mouth (tracked per camera frame) allowed 1 s (the
 # head moves a few mm/s), the tracker bridging 1.5 s of a face hidden by the fork (the fork near the mouth, seen from the side) and not taking a
-# mouth 12 mm off its prediction (landmarks shifted by the fork in front of the face), and holding the
-# mouth for up to 15 s while the fork or the food is in front of it (within 10 cm) in the image; the planner
+# mouth 12 mm off its prediction (landmarks shifted by the fork in front of the face; the tracker's
+# fork_hold stays off here: in two runs with it, the transfer then did not reach its goal); the planner
 # and the food fit at a higher niceness than the camera and the tracker.
 ready_timeout: 90.0   # [s] every node must be up (in the ROS graph) within this
 
@@ -80,8 +80,7 @@ nodes:
     package: bite_transfer_perception
     executable: mouth_tracker
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/mouth_tracker.yaml"]
-    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 1.5, max_innovation: 0.012,
-                 fork_hold: 15.0, occlusion_depth: 0.10}
+    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 1.5, max_innovation: 0.012}
     realtime: 30   # the mouth is a safety stream (the follower and the watchdog stop on its silence); 5 ms a frame   # the camera's rate above: a frame is overdue after 1.5 periods
 
   - name: planner
