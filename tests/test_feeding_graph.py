@@ -110,7 +110,7 @@ def feeding_graph(tmp_path_factory):
 
 
 def _run_goal(watcher, client, goal, on_stage=None, timeout: float = 300.0):
-    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_bringup.waiting import wait
 
     stages = []
 
@@ -129,7 +129,7 @@ def _run_goal(watcher, client, goal, on_stage=None, timeout: float = 300.0):
 
 
 def _set(node, target: str, **values):
-    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_bringup.waiting import wait
     from bite_transfer_control.ros.control_graph import parameter
     from rcl_interfaces.srv import SetParameters
 
@@ -148,7 +148,7 @@ def _int_parameter(name: str, value: int):
 
 @pytest.mark.control_graph
 def test_invalid_goal_and_a_failing_part(feeding_graph):
-    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_bringup.waiting import wait
     from bite_transfer_msgs.action import Feed
     from rcl_interfaces.srv import SetParameters
 
@@ -174,7 +174,7 @@ def test_invalid_goal_and_a_failing_part(feeding_graph):
 
 @pytest.mark.control_graph
 def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
-    from bite_transfer_bringup.feeding_demo import wait
+    from bite_transfer_bringup.waiting import wait
     from bite_transfer_msgs.action import Feed
 
     graph, watcher, client = feeding_graph

@@ -24,6 +24,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
 
+from bite_transfer_bringup.waiting import on_executor
+
 HARD_LIMIT = 3.0  # [N] the follower's and the watchdog's max_force (their defaults)
 DEAD_BAND = 0.25  # [N] the admittance's F_th (Eq. 19)
 
@@ -89,18 +91,8 @@ class DemoWatcher:
             self.forces.extend(forces)
 
     def on_executor(self, fn, timeout: float = 10.0):
-        """fn() run on the executor's thread, its return value: rclpy's ActionClient records a goal's
-        (and a result request's) future after sending it, so called from another thread the answer
-        can be taken and dropped first ("Ignoring unexpected goal response"; the demo then waited for
-        a result that had come)."""
-        task = self.executor.create_task(fn)
-        self.executor.wake()
-        end = time.monotonic() + timeout
-        while not task.done():
-            if time.monotonic() > end:
-                raise TimeoutError(f"the executor did not run {fn} within {timeout:g} s")
-            time.sleep(0.005)
-        return task.result()
+        """fn() run on the executor's thread, its return value (waiting.on_executor: why)."""
+        return on_executor(self.executor, fn, timeout)
 
     def stage(self, stage: str, index: int, detail: str) -> None:
         with self.lock:

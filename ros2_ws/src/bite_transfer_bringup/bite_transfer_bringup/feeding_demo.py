@@ -28,6 +28,7 @@ import numpy as np
 
 from bite_transfer_bringup import demo_pictures as pics
 from bite_transfer_bringup.demo_record import DEAD_BAND, HARD_LIMIT, DemoWatcher, stage_windows, summary
+from bite_transfer_bringup.waiting import wait
 
 FRAME_STAGES = ("perceive", "execute", "bite")  # a camera frame at the first entry of these (per bite)
 
@@ -109,15 +110,6 @@ def run_demo(out: str, overrides: dict, max_bites: int, method: str, graph_file:
         rclpy.try_shutdown()
         codes = graph.stop()
         say(f"== the graph stopped: {', '.join(f'{n} {c}' for n, c in codes.items())}")
-
-
-def wait(future, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while not future.done():
-        if time.monotonic() > end:
-            raise RuntimeError(f"no answer for {what} within {timeout:g} s")
-        time.sleep(0.01)
-    return future.result()
 
 
 def write_outputs(out: str, data: dict, result, watcher: DemoWatcher, frames, t_start: float, t_end: float) -> None:

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bite_transfer_bringup.waiting import on_executor, wait
+
 CASES = {"carrot": {"food_type": "carrot"}, "cantaloupe": {"food_type": "cantaloupe"}}
 SENSOR_TOPICS = ("/camera/color/image_raw", "/camera/depth/image_raw", "/camera/camera_info", "/ft_sensor/raw",
                  "/joint_states", "/ee_pose")
@@ -67,15 +69,6 @@ def _merge(*dicts: dict) -> dict:
     return out
 
 
-def _wait(future, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while not future.done():
-        if time.monotonic() > end:
-            raise TimeoutError(f"no answer for {what} within {timeout:g} s")
-        time.sleep(0.01)
-    return future.result()
-
-
 class Spinner:
     """A node of this process spun in its own thread (rclpy initialised by the caller)."""
 
@@ -89,11 +82,8 @@ class Spinner:
         self._thread.start()
 
     def on_executor(self, fn):
-        """fn() run on the executor (its future's result): an ActionClient's goal and result requests
-        sent from another thread can have their answers dropped (demo_record.DemoWatcher.on_executor)."""
-        task = self.executor.create_task(fn)
-        self.executor.wake()
-        return _wait(task, 10.0, "the executor")
+        """fn() run on the executor's thread (waiting.on_executor)."""
+        return on_executor(self.executor, fn)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -129,8 +119,8 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
                 raise RuntimeError(f"no {c._action_name} server")
         time.sleep(1.0)
         progress(f"[{name}] calibrating the F/T sensor")
-        h = _wait(spin.on_executor(lambda: cal.send_goal_async(CalibrateFT.Goal())), 10.0, "/calibrate_ft")
-        res = _wait(spin.on_executor(h.get_result_async), 120.0, "/calibrate_ft").result
+        h = wait(spin.on_executor(lambda: cal.send_goal_async(CalibrateFT.Goal())), 10.0, "/calibrate_ft")
+        res = wait(spin.on_executor(h.get_result_async), 120.0, "/calibrate_ft").result
         if res.status != 0:
             raise RuntimeError(f"calibration failed: {res.message}")
         recorder = Recorder(node, bag_dir, list(SENSOR_TOPICS + OUTPUT_TOPICS), compress="zstd", wait_s=10.0)
@@ -141,7 +131,7 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
         def on_feedback(msg) -> None:
             marks.setdefault(msg.feedback.stage, time.time_ns())
         progress(f"[{name}] recording one /feed goal")
-        handle = _wait(spin.on_executor(lambda: feed.send_goal_async(Feed.Goal(max_bites=1),
+        handle = wait(spin.on_executor(lambda: feed.send_goal_async(Feed.Goal(max_bites=1),
                                                                       feedback_callback=on_feedback)), 10.0, "/feed")
         result_future = spin.on_executor(handle.get_result_async)
         end = time.monotonic() + 120.0
@@ -150,7 +140,7 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
         time.sleep(0.5)
         counts = recorder.stop()
         progress(f"[{name}] bag closed: {counts}; waiting for the goal to end")
-        result = _wait(result_future, 180.0, "the /feed result").result
+        result = wait(result_future, 180.0, "the /feed result").result
         if not result.records or "perceive" not in marks:
             raise RuntimeError(f"the /feed goal planned no bite: {result.message}")
         rec = result.records[0]
@@ -246,7 +236,7 @@ def replay_case(case_dir: str, log_root: str, extra: dict | None = None) -> Repl
         thread.start()
         while player.bag_time_ns() < case["perceive_time_ns"] and thread.is_alive():
             time.sleep(0.005)
-        food_res = _wait(perceive.call_async(PerceiveFood.Request()), 60.0, "/perceive_food")
+        food_res = wait(perceive.call_async(PerceiveFood.Request()), 60.0, "/perceive_food")
         thread.join(120.0)
         player.close()
         time.sleep(0.5)
@@ -256,7 +246,7 @@ def replay_case(case_dir: str, log_root: str, extra: dict | None = None) -> Repl
         if food_res.status == 0 and mouth is not None:
             req = PlanBite.Request(food=food_res.food, mouth=mouth, method=case["method"], seed=case["seed"],
                                    start=JointState(name=case["start"]["name"], position=case["start"]["position"]))
-            res = _wait(plan.call_async(req), 120.0, "/plan_bite")
+            res = wait(plan.call_async(req), 120.0, "/plan_bite")
             out.plan_status, out.plan_message = res.status, res.message
             _compare_plan(out, res, recorded["/bite_plan"])
         return out
