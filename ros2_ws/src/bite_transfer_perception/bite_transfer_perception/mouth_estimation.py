@@ -13,14 +13,26 @@ How (and why this way).
      mouth cavity, centimetres behind the lips.
   2. Face plane: the ``FACE_PLANE_LANDMARKS`` (forehead, brows, eye corners, cheeks, nose bridge,
      lips, chin; no nose tip, no jaw contour) back-projected with their own depths and fitted
-     with a plane (SVD, least squares).  Robustly: landmarks with no valid depth or more than
-     ``PLANE_GATE`` from the lip depth are dropped first (a landmark on a cheek that the head
-     hides reads the background), then the fit is repeated without the landmarks whose residual
-     exceeds ``PLANE_TOL`` (1 cm).  Mouth +z is the plane's normal, turned toward the camera.
+     with a plane.  Robustly: landmarks with no valid depth or more than ``PLANE_GATE`` from
+     their median depth are dropped first (a landmark on a cheek that the head hides reads the
+     background); the plane through three of them that fits the others best is found, each
+     landmark counting its squared residual up to ``PLANE_TOL`` (1 cm) and no more (MSAC over
+     every triple: RANSAC without the randomness; a plain inlier count preferred a tilted plane
+     through face and food points, within 1 cm of both, to the face's exact one), then
+     refitted by least squares (SVD) on those, repeated without the landmarks whose residual
+     exceeds ``PLANE_TOL``.  The consensus is what keeps the plane on the face when the fork and
+     the food hide part of it: their depths, centimetres in front of the face, are outliers,
+     where a least-squares start tilted the plane (a face "seen edge-on").  Mouth +z is the
+     plane's normal, turned toward the camera.
   3. Mouth centre (the frame's origin): the midpoint of the inner-lip landmarks 13 and 14; its
      ray is intersected with the plane parallel to the face plane through the lips (the face
      plane shifted by the lips' median offset from it).  This uses the lip region's depth, as
-     step 1, but is exact on a tilted face, where the median over the lip ring is not.
+     step 1, but is exact on a tilted face, where the median over the lip ring is not.  Only lip
+     depths within ``LIP_BAND`` (15 mm) of the face plane count: a lip hidden by the food reads
+     the food, in front of the face, and moved the mouth centimetres toward the camera.  When
+     more than ``MAX_HIDDEN_LIPS`` of the lip ring's landmarks read something that far in front
+     of the face, the mouth is hidden (by the fork, the food or the arm): the landmark model then
+     guesses the lips, up to 2 cm off, so there is no estimate (``ok`` False, "mouth hidden").
   4. Mouth +y (up for the person): chin (152) to forehead (10), both put on the face plane by
      intersecting their rays with it (their own depths are not needed), projected onto the
      plane; +x = y cross z (toward the person's left, image right when facing the camera).
@@ -62,7 +74,9 @@ from bite_transfer_perception.intrinsics import check_intrinsics
 DEFAULT_DEPTH_RANGE = (0.2, 1.5)  # [m] a RealSense D435's useful range for a face in front of the robot
 DEFAULT_OPEN_RATIO = 0.15         # inner-lip gap / mouth-corner width above which the mouth is open
 PATCH_RADIUS = 1                  # [px] depth patches are (2 r + 1)^2 around each landmark
-PLANE_GATE = 0.15                 # [m] face-plane landmarks deeper or nearer than this from the lips are dropped
+PLANE_GATE = 0.15                 # [m] face-plane landmarks deeper or nearer than this from their median are dropped
+LIP_BAND = 0.015                  # [m] lip depths farther than this from the face plane are not the lips (occluded)
+MAX_HIDDEN_LIPS = 0.5             # fraction of the outer lip ring's landmarks in front of the face: beyond, hidden
 PLANE_TOL = 0.01                  # [m] residual beyond which a landmark leaves the plane fit
 MIN_PLANE_POINTS = 6              # landmarks the face plane needs
 MIN_PLANE_SPREAD = 0.01           # [m] rms extent of the plane's landmarks in each in-plane direction
@@ -195,13 +209,13 @@ def lip_depth(face: FaceLandmarks, depth) -> float:
     return float(np.median(vals)) if vals.size else float("nan")
 
 
-def fit_plane(points: np.ndarray, tol: float = PLANE_TOL, iterations: int = 4):
+def fit_plane(points: np.ndarray, tol: float = PLANE_TOL, iterations: int = 4, start: np.ndarray | None = None):
     """Robust plane through points (N, 3) [m]: least squares (SVD), refitted without points whose
-    residual exceeds ``tol`` [m].  Returns (centroid (3,), unit normal (3,), inlier mask (N,),
-    rms [m], in-plane spread [m] (the smaller rms extent)), or None with fewer than
-    MIN_PLANE_POINTS inliers."""
+    residual exceeds ``tol`` [m]; ``start``: the points of the first fit (default all).  Returns
+    (centroid (3,), unit normal (3,), inlier mask (N,), rms [m], in-plane spread [m] (the smaller
+    rms extent)), or None with fewer than MIN_PLANE_POINTS inliers."""
     pts = np.asarray(points, dtype=float)
-    mask = np.ones(len(pts), dtype=bool)
+    mask = np.ones(len(pts), dtype=bool) if start is None else np.asarray(start, dtype=bool).copy()
 
     def plane(sel: np.ndarray):
         c = sel.mean(axis=0)
@@ -222,6 +236,38 @@ def fit_plane(points: np.ndarray, tol: float = PLANE_TOL, iterations: int = 4):
     c, n, sv = plane(sel)
     rms = float(np.sqrt(np.mean(((sel - c) @ n) ** 2)))
     return c, n, mask, rms, float(sv[1] / np.sqrt(len(sel)))
+
+
+def consensus_plane(points: np.ndarray, tol: float = PLANE_TOL):
+    """The plane of points (N, 3) [m] with the least truncated squared residual (sum over the points
+    of min(r^2, tol^2): MSAC), found over every triple of points (up to 2048 of them, a fixed sample
+    beyond), refitted by ``fit_plane`` on its inliers (residual <= tol).  Same result as
+    ``fit_plane``; None when no triple spans a plane or too few agree."""
+    pts = np.asarray(points, dtype=float)
+    n = len(pts)
+    if n < MIN_PLANE_POINTS:
+        return None
+    tri = np.array(np.triu_indices(n, 1)).T                           # pairs, then triples below
+    triples = np.array([(i, j, k) for i, j in tri for k in range(j + 1, n)])
+    if len(triples) > 2048:
+        triples = triples[np.random.default_rng(0).choice(len(triples), 2048, replace=False)]
+    a, b, c = pts[triples[:, 0]], pts[triples[:, 1]], pts[triples[:, 2]]
+    normal = np.cross(b - a, c - a)
+    norm = np.linalg.norm(normal, axis=1)
+    keep = norm > 1e-6                                                # [m^2]: not collinear
+    if not keep.any():
+        return None
+    normal, a = normal[keep] / norm[keep, None], a[keep]
+    resid = np.abs(np.einsum("tj,tnj->tn", normal, pts[None] - a[:, None]))   # (T, N)
+    loss = np.minimum(resid, tol) ** 2
+    mask = resid[np.argmin(loss.sum(axis=1))] <= tol
+    if mask.sum() < MIN_PLANE_POINTS:
+        return None
+    fit = fit_plane(pts[mask], tol)
+    if fit is None:
+        return None
+    c0, n0, _, _, _ = fit
+    return fit_plane(pts, tol, start=np.abs((pts - c0) @ n0) <= tol)
 
 
 def _failed(reason: str, width: float, height: float, mouth_px: np.ndarray, lip_z: float = float("nan"),
@@ -266,12 +312,13 @@ def estimate_mouth(face: FaceLandmarks, depth, K, *, mouth_width: float, mouth_h
     # 2. the face plane
     plane_idx = list(FACE_PLANE_LANDMARKS)
     z_plane = _row_medians(sample_depth(d, pts[plane_idx]))
-    gate = np.isfinite(z_plane) & (np.abs(z_plane - z_lip) <= PLANE_GATE)
+    z_face = float(np.nanmedian(z_plane)) if np.any(np.isfinite(z_plane)) else z_lip
+    gate = np.isfinite(z_plane) & (np.abs(z_plane - z_face) <= PLANE_GATE)
     if gate.sum() < MIN_PLANE_POINTS:
-        return _failed(f"too few face landmarks with valid depth near the lips for the face plane ({gate.sum()} of "
+        return _failed(f"too few face landmarks with valid depth for the face plane ({gate.sum()} of "
                        f"{len(plane_idx)}, need {MIN_PLANE_POINTS})", width, height, mouth_px, z_lip, int(gate.sum()))
     p3 = _rays(k, pts[plane_idx][gate]) * z_plane[gate, None]
-    fit = fit_plane(p3)
+    fit = consensus_plane(p3)
     if fit is None:
         return _failed(f"the face landmarks do not lie on a plane (fewer than {MIN_PLANE_POINTS} within "
                        f"{PLANE_TOL * 100:g} cm of a plane fit)", width, height, mouth_px, z_lip)
@@ -286,10 +333,14 @@ def estimate_mouth(face: FaceLandmarks, depth, K, *, mouth_width: float, mouth_h
     # 3. the mouth centre on the lip plane (the face plane through the lips)
     lip_rays = _rays(k, pts[lip_idx])
     lip_pts = lip_rays[:, None, :] * lip_vals[:, :, None]          # (20, P, 3), NaN where invalid
+    lip_off = (_row_medians(lip_vals)[:, None] * lip_rays - c) @ n     # (20,) each landmark's median
+    hidden = int(np.sum(~np.isfinite(lip_off) | (lip_off > LIP_BAND)))
+    if hidden > MAX_HIDDEN_LIPS * len(lip_idx):
+        return _failed(f"mouth hidden: {hidden} of {len(lip_idx)} lip landmarks read something in front of the "
+                       f"face (by more than {LIP_BAND * 1e3:g} mm) or no depth", width, height, mouth_px, z_lip, n_in)
     offs = (lip_pts.reshape(-1, 3) - c) @ n
-    offset = float(np.nanmedian(offs)) if np.any(np.isfinite(offs)) else 0.0
-    if abs(offset) > PLANE_GATE:
-        offset = 0.0
+    offs = offs[np.isfinite(offs) & (np.abs(offs) <= LIP_BAND)]     # the rest: not the lips (hidden)
+    offset = float(np.median(offs)) if offs.size else 0.0
     plane_d = float(n @ c) + offset                               # the lip plane: n . X = plane_d
     ray_c = _rays(k, mouth_px[None])[0]
     cos_view = abs(n @ ray_c) / np.linalg.norm(ray_c)

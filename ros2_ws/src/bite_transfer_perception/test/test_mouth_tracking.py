@@ -459,3 +459,41 @@ def test_fork_hold(renderer):
         assert not far.detected and far.reason == "no face in the image"
     finally:
         tracker.close()
+
+
+# Arm joint angles [rad] from planned carrot bites (ce, seeds 2-10, 1 cm steps) where the fork, the
+# food or the arm hides part of the face from the fake camera (320x240, the feeding graph's).
+OCCLUDED_Q = [
+    [-1.082, -0.793, 1.456, -2.479, 1.387, 3.774, 0.394],   # the hand over the lips
+    [0.756, -1.086, -0.848, -2.753, -0.264, 3.232, -2.103],  # the arm over the chin
+    [-0.027, -0.627, 0.002, -2.173, 0.037, 2.223, -0.684],   # the carrot over the chin (vertical)
+    [-0.051, -0.561, 0.014, -2.19, 0.072, 2.285, -0.544],
+    [-0.053, -0.535, 0.02, -2.167, 0.079, 2.287, -0.519],
+    [0.044, -0.496, -0.007, -2.134, -0.145, 2.258, -1.127],  # the carrot over half the lips and the chin
+    [0.048, -0.459, -0.009, -2.091, -0.141, 2.243, -1.131],
+]
+
+
+def test_partly_hidden_face_gives_the_mouth_or_says_hidden(static_landmarker):
+    """The fork, the food or the arm in front of the face: each estimate is within 10 mm of the true
+    mouth (the face plane's consensus fit ignores the occluder's depths, the lip offset only counts
+    the lips) or refused as "mouth hidden" (most lip landmarks read something in front of the face);
+    never a mouth centimetres off, as a least-squares plane and the lips' median depth gave."""
+    cam = DEFAULT_CAMERA.scaled(320, 240)
+    truth = DEFAULT_T_BASE_MOUTH
+    found, hidden = [], 0
+    with SceneRenderer(cam) as r:
+        for q in OCCLUDED_Q:
+            rgb, depth = r.render(default_snapshot("carrot", q=q, robot=r.robot))
+            faces = static_landmarker.detect(rgb)
+            assert len(faces) == 1
+            est = estimate_mouth(faces[0], depth, cam.K, mouth_width=MOUTH_W, mouth_height=MOUTH_H)
+            if not est.ok:
+                assert est.reason.startswith("mouth hidden"), est.reason
+                hidden += 1
+                continue
+            dp, dz, _ = _errors(to_base(est, cam.T_base_camera), truth)
+            found.append(dp)
+            assert dp < 0.01 and dz < 10.0, f"q {q}: {dp * 1e3:.1f} mm, normal {dz:.1f} deg"
+    print(f"partly hidden face: {len(found)} estimates (max {1e3 * max(found):.1f} mm), {hidden} refused as hidden")
+    assert len(found) >= 4
