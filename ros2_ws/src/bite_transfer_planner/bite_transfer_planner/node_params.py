@@ -74,6 +74,8 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
     # goal distribution D_g (Section III-B, Appendix A)
     _p("cap_half_angle", "D_g: fork axis within this cone about the into-mouth axis; past pi/2 the "
        "fork would point back at the robot (Section III-B)", "rad", range=Range(0.0, math.pi / 2, "(]")),
+    _p("roll_limit", "D_g: the roll about the fork axis within this of the start fork's (a calmer arm; "
+       "pi: any roll, the paper's D_g)", "rad", range=Range(0.0, math.pi, "(]")),
     _p("offset_min", "D_g: lower corner of the food-centre offset box in the mouth frame, x y z", "m",
        constraint="offset_min <= offset_max"),
     _p("offset_max", "D_g: upper corner of the food-centre offset box in the mouth frame, x y z", "m",

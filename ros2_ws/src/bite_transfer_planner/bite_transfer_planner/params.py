@@ -43,6 +43,11 @@ class PlannerParams:
     # [rad] fork axis within this cone about -z_mouth. 90 deg = tines parallel to the face; past
     # that the fork points back at the robot, which the paper excludes as unsafe (Section III-B).
     cap_half_angle: float = math.radians(75.0)
+    # [rad] our departure (a calmer arm): the roll about the fork axis within this of the start's
+    # (goals.sampling.GoalDistribution); pi = any roll, the paper's D_g.  Half a turn of roll shows
+    # a food the same cross-section, and with a free roll the median ce plan turned the joints
+    # 5.4 rad (joint 7 up to 2.45 rad) for 0.2 m of fork travel.
+    roll_limit: float = math.pi / 2
     offset_min: tuple = (-0.01, -0.01, -0.05)   # [m] food centre offset from mouth centre (mouth frame)
     offset_max: tuple = (0.01, 0.01, 0.01)      # [m]
     # C2 (Eq. 4), "near the mouth opening": at least this fraction of the food volume must be
@@ -120,6 +125,8 @@ class PlannerParams:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:
             raise ValueError(f"cap_half_angle: must be in (0, pi/2], got {self.cap_half_angle!r}")
+        if not 0.0 < self.roll_limit <= math.pi:
+            raise ValueError(f"roll_limit: must be in (0, pi], got {self.roll_limit!r}")
         if self.sampler not in ("projection", "learned"):
             raise ValueError(f"sampler: must be 'projection' or 'learned', got {self.sampler!r}")
         if not 0.0 < self.learned_threshold < 1.0:

@@ -37,6 +37,8 @@ planner:
     comfort_z_min: 0.005
     # D_g: fork axis within this cone about the into-mouth axis; past pi/2 the fork would point back at the robot (Section III-B) [rad]; in (0, 1.570796327]
     cap_half_angle: 1.3089969389957472
+    # D_g: the roll about the fork axis within this of the start fork's (a calmer arm; pi: any roll, the paper's D_g) [rad]; in (0, 3.141592654]
+    roll_limit: 1.5707963267948966
     # D_g: lower corner of the food-centre offset box in the mouth frame, x y z [m]; 3 values; offset_min <= offset_max
     offset_min: [-0.01, -0.01, -0.05]
     # D_g: upper corner of the food-centre offset box in the mouth frame, x y z [m]; 3 values; offset_min <= offset_max

@@ -152,6 +152,13 @@ def test_tiny_evaluate_writes_table_and_json(tiny_run, capsys):
         if rec["status"] == "SUCCESS":
             assert 0.0 <= rec["comfort_path"] <= 1.0 and 0.0 <= rec["comfort_goal"] <= 1.0
             assert 0.0 <= rec["efficiency"] <= 1.0 and rec["n_waypoints"] >= 2
+            # how much the arm moves: the largest joint range is at most the travel, both positive
+            assert 0.0 < rec["max_joint_excursion"] <= rec["joint_travel"] < 30.0
+            assert 0.05 < rec["fork_path"] < 1.0 and 0.0 <= rec["peak_link_speed_near_face"] < 1.0
+    for name in ("ce", "distance"):
+        mo = summ["regimes"][name]["motion"]["joint_travel"]
+        assert mo["n"] >= 1 and mo["median"] <= mo["max"]
+    assert "joint travel, median (max) [rad]" in md
     # per trial, the worse regime is exactly 1 on every metric with a positive maximum
     norm = stats.normalise(res["records"], ["ce", "distance"])
     for per in norm.values():
@@ -179,6 +186,23 @@ def test_fixed_vs_ce_returns_finite_costs():
     assert set(res) == {"ce", "fixed"}
     assert math.isfinite(res["ce"]["vertical"]) and math.isfinite(res["fixed"]["vertical"])
     assert res["ce"]["vertical"] > 0 and res["fixed"]["vertical"] > 0
+
+
+def test_param_overrides_a_planner_parameter(tmp_path, capsys):
+    """--param NAME=VALUE: the paper's free roll is one option away, and it changes the plans; a bad
+    name or value exits 2 naming it."""
+    runs = {}
+    for tag, extra in (("default", []), ("paper", ["--param", "roll_limit=3.141592653589793"])):
+        out = tmp_path / tag
+        assert evaluate_cli.main(["--trials", "2", "--workers", "1", "--regimes", "ce", "--out", str(out),
+                                  "--no-progress", *extra]) == 0
+        runs[tag] = json.loads((out / "results.json").read_text())
+    assert runs["paper"]["parameters"]["param"] == ["roll_limit=3.141592653589793"]
+    assert [r["total_cost"] for r in runs["default"]["records"]] != [r["total_cost"] for r in runs["paper"]["records"]]
+    capsys.readouterr()
+    for bad, word in (("nope=1", "nope=1"), ("roll_limit=big", "roll_limit"), ("roll_limit=9", "roll_limit")):
+        assert evaluate_cli.main(["--trials", "1", "--param", bad, "--out", str(tmp_path / "bad")]) == 2
+        assert word in capsys.readouterr().err
 
 
 def test_bad_arguments_are_rejected(tmp_path, capsys):

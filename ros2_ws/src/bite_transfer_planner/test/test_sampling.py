@@ -256,3 +256,35 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match=r"attached\[0\]\.vertices"):
         projection_check(MOUTH, carrot.vertices, carrot.edges, np.eye(4), attached=[(np.full((3, 3), np.nan),
                                                                                      [[0, 1, 2]])])
+
+
+def test_roll_limit_keeps_the_roll_near_the_references():
+    """roll_limit with a reference (the start's fork): each sample's roll lies within the limit of the
+    roll nearest the reference's for its fork axis, so with a narrow cap the rotation from the
+    reference is at most the limit (plus the cap); without a reference, or at pi, the roll is free."""
+    from bite_transfer_core.transforms import rotation_angle
+
+    ref_roll = 0.7
+    c, s = math.cos(ref_roll), math.sin(ref_roll)
+    reference = np.diag([1.0, -1.0, -1.0]) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    narrow = PARAMS.with_(cap_half_angle=1e-3)
+    rng = np.random.default_rng(5)
+    limited = GoalDistribution.from_params(narrow.with_(roll_limit=0.3), reference=reference)
+    r = limited.sample_fork_rotations(5000, rng)
+    ang = np.array([rotation_angle(reference, x) for x in r])
+    assert ang.max() <= 0.3 + 2e-3 and ang.max() > 0.25  # up to the limit, not beyond
+    free = GoalDistribution.from_params(narrow.with_(roll_limit=math.pi), reference=reference).sample_fork_rotations(
+        5000, rng)
+    assert max(rotation_angle(reference, x) for x in free) > 3.0  # pi: the paper's free roll
+    no_ref = GoalDistribution.from_params(narrow.with_(roll_limit=0.3)).sample_fork_rotations(5000, rng)
+    assert max(rotation_angle(reference, x) for x in no_ref) > 3.0
+    # with the full cap, the fork axes still cover the cap uniformly
+    r = GoalDistribution.from_params(PARAMS.with_(roll_limit=0.3), reference=reference).sample_fork_rotations(
+        20000, rng)
+    cos_t = -r[:, 2, 2]
+    assert cos_t.mean() == pytest.approx((1 + math.cos(PARAMS.cap_half_angle)) / 2, abs=0.005)
+    for bad in (0.0, -1.0, 4.0, math.nan):
+        with pytest.raises(ValueError, match="roll_limit"):
+            GoalDistribution(PARAMS.cap_half_angle, PARAMS.offset_min, PARAMS.offset_max, bad, reference)
+    with pytest.raises(ValueError, match="roll_limit"):
+        PARAMS.with_(roll_limit=4.0)

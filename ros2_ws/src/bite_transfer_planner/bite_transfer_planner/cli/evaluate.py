@@ -49,6 +49,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also compare fixed pose and ce on the vertical and yaw carrot (fixed_vs_ce.json)")
     p.add_argument("--fixed-seeds", type=int, default=3, help="seeds per preset for --fixed-vs-ce")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a planner parameter (PlannerParams, e.g. roll_limit=3.14159 for the paper's free roll); "
+                        "repeatable")
+
+
+def parse_params(items: list[str]):
+    """PlannerParams with NAME=VALUE overrides (VALUE: a number, true/false, a word, or comma-separated
+    numbers for a tuple); None without any.  ValueError naming the parameter on a bad one."""
+    import dataclasses
+
+    from bite_transfer_planner.params import PlannerParams
+
+    if not items:
+        return None
+    fields = {f.name: f for f in dataclasses.fields(PlannerParams)}
+    defaults = PlannerParams()
+    changes = {}
+    for item in items:
+        name, sep, text = str(item).partition("=")
+        name = name.strip()
+        if not sep or name not in fields:
+            raise ValueError(f"param: need NAME=VALUE with NAME a planner parameter, got {item!r}")
+        default = getattr(defaults, name)
+        try:
+            if isinstance(default, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError
+                value = text.lower() == "true"
+            elif isinstance(default, int):
+                value = int(text)
+            elif isinstance(default, float):
+                value = float(text)
+            elif isinstance(default, tuple):
+                value = tuple(float(x) for x in text.split(","))
+            else:
+                value = text
+        except ValueError:
+            raise ValueError(f"param {name}: cannot read {text!r} as a {type(default).__name__}") from None
+        changes[name] = value
+    return defaults.with_(**changes)
 
 
 def run(args) -> int:
@@ -69,6 +109,7 @@ def run(args) -> int:
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise ValueError(f"timeout: must be positive, got {args.timeout}")
     grid = parse_grid(args.sweep_grid)
+    params = parse_params(args.param)
     regimes = [REGIMES[n] for n in names]
     os.makedirs(args.out, exist_ok=True)
     progress = not args.no_progress
@@ -76,12 +117,12 @@ def run(args) -> int:
     params_text = {"command": "evaluate", **{k: v for k, v in vars(args).items()
                                              if k not in ("verb", "command", "func")
                                              and isinstance(v, (int, float, str, bool))}}
-    params_text.update(scale_range=list(SCALE_RANGE), max_extra_deg=MAX_EXTRA_DEG)
+    params_text.update(scale_range=list(SCALE_RANGE), max_extra_deg=MAX_EXTRA_DEG, param=list(args.param))
     status = 0
     interrupted = False
     if args.trials > 0:
-        res = evaluate_table(make_trials(args.trials, args.seed), regimes, args.workers, timeout=args.timeout,
-                             progress=progress)
+        res = evaluate_table(make_trials(args.trials, args.seed), regimes, args.workers, params=params,
+                             timeout=args.timeout, progress=progress)
         res["parameters"] = params_text
         md = table_markdown(res["summary"], regimes, res["shape_checks"])
         with open(os.path.join(args.out, "table.md"), "w") as f:
@@ -97,8 +138,8 @@ def run(args) -> int:
             print("bite-transfer evaluate: no trial had every regime succeed", file=sys.stderr)
             status = 1
     if args.sweep and not interrupted and args.sweep_trials > 0:
-        sw = evaluate_sweep(make_trials(args.sweep_trials, args.seed), *grid, args.workers, timeout=args.timeout,
-                            progress=progress)
+        sw = evaluate_sweep(make_trials(args.sweep_trials, args.seed), *grid, args.workers, params=params,
+                            timeout=args.timeout, progress=progress)
         sw["parameters"] = params_text
         write_json(os.path.join(args.out, "sweep.json"), sw)
         use_file_backend()
@@ -115,7 +156,7 @@ def run(args) -> int:
             status = 1
     if args.fixed_vs_ce and not interrupted:
         try:
-            fx = fixed_vs_ce(seeds=tuple(range(args.fixed_seeds)), timeout=args.timeout)
+            fx = fixed_vs_ce(seeds=tuple(range(args.fixed_seeds)), params=params, timeout=args.timeout)
         except KeyboardInterrupt:
             interrupted = True
         else:

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from bite_transfer_planner.evaluation.stats import METRICS
+from bite_transfer_planner.evaluation.stats import METRICS, MOTION_METRICS
 from bite_transfer_planner.evaluation.trials import Regime, Trial, build_trial_scene
 
 
@@ -21,12 +21,13 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
     """Plan ``trial`` with ``regime``; a JSON-ready record of raw costs (None where it failed)."""
     from bite_transfer_planner.costs.comfort import ComfortCache
     from bite_transfer_planner.costs.model import Weights
+    from bite_transfer_planner.evaluation.motion import MotionMeter
     from bite_transfer_planner.pipeline import Status
 
     rec = {"trial": trial.index, "regime": regime.name, "method": regime.method, "status": "ERROR",
            "message": "", "plan_time": None, "comfort_path": None, "comfort_goal": None,
            "efficiency": None, "distance_cost": None, "total_cost": None, "n_waypoints": None,
-           "goals": None, "reached": None}
+           "goals": None, "reached": None, **{k: None for k in MOTION_METRICS}}
     t0 = time.perf_counter()
     scene = None
     try:
@@ -47,6 +48,7 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
             rec.update(comfort_path=float(np.mean(path)), comfort_goal=float(plan.comfort_cost),
                        efficiency=float(plan.efficiency_cost), distance_cost=float(plan.distance_cost),
                        total_cost=float(plan.total_cost), n_waypoints=len(plan.joints))
+            rec.update(MotionMeter(scene).measure(plan))
             if not all(math.isfinite(rec[k]) for k in METRICS):
                 rec.update(status="ERROR", message="non-finite cost")
     except Exception as exc:  # a failed trial must not stop the evaluation

@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 METRICS = ("comfort_path", "comfort_goal", "efficiency")
+# how much the arm moves (evaluation.motion): raw only, summarised by median and max as well
+MOTION_METRICS = ("joint_travel", "max_joint_excursion", "fork_path", "peak_link_speed_near_face")
 METRIC_TITLES = {"comfort_path": "comfort (path mean J_C)", "comfort_goal": "comfort (goal J_C)",
                  "efficiency": "efficiency (goal J_E)"}
 
@@ -18,11 +20,15 @@ NORMALISATION = (
     "normalised mean +- std (std with ddof=0). Raw means are over each regime's successful plans.")
 
 
-def _stats(values) -> dict:
+def _stats(values, spread: bool = False) -> dict:
+    """mean, std, n of the values that are not None; with ``spread`` also median and max."""
     v = np.asarray([x for x in values if x is not None], float)
     if v.size == 0:
-        return {"mean": None, "std": None, "n": 0}
-    return {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
+        return {"mean": None, "std": None, "n": 0, **({"median": None, "max": None} if spread else {})}
+    out = {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
+    if spread:
+        out.update(median=float(np.median(v)), max=float(v.max()))
+    return out
 
 
 def normalise(records: list[dict], names: list[str]) -> dict:
@@ -59,6 +65,7 @@ def summarise(records: list[dict], names: list[str], n_trials: int) -> dict:
             "statuses": statuses,
             "normalised": {m: _stats([norm[t][n][m] for t in norm]) for m in METRICS},
             "raw": {m: _stats([r[m] for r in ok]) for m in METRICS},
+            "motion": {m: _stats([r.get(m) for r in ok], spread=True) for m in MOTION_METRICS},
             "plan_time": _stats([r["plan_time"] for r in mine]),
         }
     return summary

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import time
 
+from bite_transfer_planner.evaluation.motion import FACE_RADIUS
 from bite_transfer_planner.evaluation.runner import run_jobs
 from bite_transfer_planner.evaluation.stats import NORMALISATION, shape_checks, summarise
 from bite_transfer_planner.evaluation.trials import REGIMES, Regime, Trial
@@ -26,6 +27,12 @@ def _pm(s: dict, digits: int = 2) -> str:
     if s is None or s.get("mean") is None:
         return "n/a"
     return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
+
+
+def _mm(s: dict | None, digits: int = 2, with_max: bool = True) -> str:
+    if not s or s.get("median") is None:
+        return "n/a"
+    return f"{s['median']:.{digits}f}" + (f" ({s['max']:.{digits}f})" if with_max else "")
 
 
 def _weights_text(reg: Regime) -> str:
@@ -50,6 +57,16 @@ def table_markdown(summary: dict, regimes: list[Regime], checks: dict | None = N
                      f"{_pm(nrm['comfort_path'])} | {_pm(nrm['comfort_goal'])} | {_pm(nrm['efficiency'])} | "
                      f"{_pm(raw['comfort_path'], 3)} | {_pm(raw['comfort_goal'], 3)} | "
                      f"{_pm(raw['efficiency'], 3)} | {_pm(s['plan_time'])} |")
+    lines += ["", "How much the arm moves (evaluation.motion; successful plans): joint travel = sum of |dq| over the "
+              "7 joints, excursion = the largest range of one joint, link speed = the fastest robot surface point "
+              f"within {FACE_RADIUS:g} m of the mouth.", "",
+              "| regime | joint travel, median (max) [rad] | largest joint excursion, median (max) [rad] "
+              "| fork path, median [m] | peak link speed near the face, median (max) [m/s] |",
+              "|---|---|---|---|---|"]
+    for reg in regimes:
+        mo = summary["regimes"][reg.name].get("motion", {})
+        lines.append(f"| {reg.label} | {_mm(mo.get('joint_travel'))} | {_mm(mo.get('max_joint_excursion'))} | "
+                     f"{_mm(mo.get('fork_path'), with_max=False)} | {_mm(mo.get('peak_link_speed_near_face'), 3)} |")
     lines += ["", "Paper, Table III (normalisation not stated in the paper):", "",
               "| regime | comfort | efficiency |", "|---|---|---|"]
     for name, vals in PAPER_TABLE_III.items():

@@ -11,6 +11,7 @@ The result feeds the h-BiRRT (one goal tree per goal) and the ``bite-transfer sa
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -19,7 +20,7 @@ import numpy as np
 from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.efficiency import efficiency_cost
 from bite_transfer_planner.goals.clustering import ClusteringResult, cluster_goals
-from bite_transfer_planner.goals.sampling import SamplingResult, sample_feasible_goals
+from bite_transfer_planner.goals.sampling import GoalDistribution, SamplingResult, sample_feasible_goals
 from bite_transfer_planner.scene import GoalCheck, Scene
 
 
@@ -95,6 +96,9 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
     """
     params = scene.params
     rng = np.random.default_rng(seed)
+    if distribution is None and q_seed is not None and params.roll_limit < math.pi:
+        reference = (scene.T_mouth_base @ scene.robot.fk(q_seed))[:3, :3]   # the start's fork in the mouth frame
+        distribution = GoalDistribution.from_params(params, scene.food.extents, reference)
     t0 = time.perf_counter()
     samples = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params, rng,
                                     check=check or scene.goal_batch_check, distribution=distribution)

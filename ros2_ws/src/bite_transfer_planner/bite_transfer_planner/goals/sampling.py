@@ -32,11 +32,18 @@ class GoalDistribution:
     """D_g (Section III-B): fork-axis cap about -z_mouth and a food-centre offset box.
 
     cap_half_angle [rad]; offset_min, offset_max (3,) [m] in the mouth frame.
+    roll_limit [rad]: with a ``reference`` (3, 3) (the start's fork_tip orientation in the mouth
+    frame), the roll about the fork axis is drawn within +-roll_limit of the roll nearest the
+    reference's (for each fork axis drawn), not over the full turn; pi (or no reference): the
+    full turn, the paper's D_g.  Our departure for a calmer arm: the roll is what the wrist turns,
+    and a food turned half a turn about the fork presents the same cross-section to the mouth.
     """
 
     cap_half_angle: float
     offset_min: np.ndarray
     offset_max: np.ndarray
+    roll_limit: float = math.pi
+    reference: np.ndarray | None = None
 
     def __post_init__(self):
         self.offset_min = np.asarray(self.offset_min, dtype=float).reshape(3)
@@ -47,24 +54,32 @@ class GoalDistribution:
             raise ValueError("offset_min/offset_max: must be finite")
         if np.any(self.offset_min > self.offset_max):
             raise ValueError("offset_min/offset_max: need offset_min <= offset_max")
+        if not (math.isfinite(self.roll_limit) and 0.0 < self.roll_limit <= math.pi):
+            raise ValueError(f"roll_limit: must be in (0, pi], got {self.roll_limit!r}")
+        if self.reference is not None:
+            self.reference = np.asarray(self.reference, dtype=float)
+            if self.reference.shape != (3, 3) or not np.all(np.isfinite(self.reference)):
+                raise ValueError(f"reference: need a finite (3, 3) rotation, got shape {self.reference.shape}")
 
     @classmethod
-    def from_params(cls, params, food_extents=None) -> GoalDistribution:
+    def from_params(cls, params, food_extents=None, reference=None) -> GoalDistribution:
         """From PlannerParams; with ``params.widen_with_bbox`` and ``food_extents`` (3,) [m]
         the offset box grows by ``widen_fraction * max(food_extents) / 2`` on every side
         (the food's orientation in the mouth frame is not known in advance, so the largest
-        half-extent is used on all axes; Appendix A)."""
+        half-extent is used on all axes; Appendix A).  ``reference``: the start's fork_tip
+        orientation in the mouth frame, for ``params.roll_limit``."""
         lo = np.asarray(params.offset_min, dtype=float)
         hi = np.asarray(params.offset_max, dtype=float)
         if params.widen_with_bbox and food_extents is not None:
             ext = np.asarray(food_extents, dtype=float).reshape(3)
             w = params.widen_fraction * float(ext.max()) / 2.0
             lo, hi = lo - w, hi + w
-        return cls(params.cap_half_angle, lo, hi)
+        return cls(params.cap_half_angle, lo, hi, params.roll_limit, reference)
 
     def sample_fork_rotations(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """(n, 3, 3) fork_tip orientations in the mouth frame: fork +z uniform on the cap
-        about -z_mouth, roll about the fork axis uniform in [-pi, pi)."""
+        about -z_mouth, roll about the fork axis uniform in [-pi, pi) (or within +-roll_limit of
+        the reference's nearest roll: see the class)."""
         u = rng.random((n, 3))
         cos_t = 1.0 - u[:, 0] * (1.0 - math.cos(self.cap_half_angle))  # uniform area on the cap
         theta = np.arccos(np.clip(cos_t, -1.0, 1.0))
@@ -73,6 +88,11 @@ class GoalDistribution:
         # R = R_tilt(theta about (sin phi, -cos phi, 0)) @ R_base @ Rz(psi), R_base = diag(1,-1,-1)
         axis = np.column_stack([np.sin(phi), -np.cos(phi), np.zeros(n)])
         r_tilt = axis_angle_to_matrix(axis, theta)
+        if self.reference is not None and self.roll_limit < math.pi:
+            # the roll psi0 that brings R(psi) nearest the reference: max trace(ref^T R_tilt R_base Rz(psi))
+            m = np.einsum("ji,njk->nik", self.reference, r_tilt) * np.array([1.0, -1.0, -1.0])  # @ R_base
+            psi0 = np.arctan2(m[:, 0, 1] - m[:, 1, 0], m[:, 0, 0] + m[:, 1, 1])
+            psi = psi0 + self.roll_limit * (2.0 * u[:, 2] - 1.0)
         c, s = np.cos(psi), np.sin(psi)
         r_roll = np.zeros((n, 3, 3))
         r_roll[:, 0, 0], r_roll[:, 0, 1] = c, -s
