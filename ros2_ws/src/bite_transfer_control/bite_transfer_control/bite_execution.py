@@ -16,9 +16,14 @@ a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fo
 * the compensated force: above ``max_force``, or none for ``force_timeout`` -> ABORTED_FORCE;
 * a cancel request -> CANCELED.
 
-Every end is a zero twist on that same tick ("stop the arm at once").  After SUCCEEDED, with a
-retract distance, the fork backs out along the mouth's +z (out of the mouth) at the follower's
-speed bound, then the goal ends.  Units: m, rad, s, N; twists (6,) in base.
+Every end is a zero twist on that same tick ("stop the arm at once").  At the goal, with a
+``hold_duration``, the fork is held at the last waypoint relative to the latest mouth (phase
+"hold": the head may move while the person bites, and the fork goes with it, compliant through the
+admittance controller) until the hold runs out or the caller cancels; while the mouth is not
+tracked in the hold (the food in the mouth hides it) the fork holds still in base instead of
+ending the bite, the force and watchdog checks still apply.  Then, with a retract distance, the
+fork backs out along the mouth's +z (out of the mouth) at the follower's speed bound, and the goal
+ends.  Units: m, rad, s, N; twists (6,) in base.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from bite_transfer_core.transforms import invert_transform, rotation_angle, validate_transforms
+from bite_transfer_core.transforms import invert_transform, pose_to_matrix, rotation_angle, validate_transforms
 
 from bite_transfer_control.follower import FollowerParams, TrajectoryFollower
 
@@ -69,7 +74,7 @@ class ExecutionLimits:
 @dataclass(frozen=True)
 class Tick:
     """One control tick's answer: the twist (6,) to command, an outcome when the bite ended, its
-    message, progress in [0, 1], distance to the goal [m], the phase ("follow", "retract", "done")."""
+    message, progress in [0, 1], distance to the goal [m], the phase ("follow", "hold", "retract", "done")."""
 
     twist: np.ndarray
     outcome: Outcome | None
@@ -80,6 +85,18 @@ class Tick:
 
 
 ZERO = np.zeros(6)
+MAX_HOLD = 60.0  # [s] the longest hold at the goal (a bite's wait)
+
+
+def pose_matrices(poses) -> np.ndarray:
+    """geometry_msgs/Pose list -> (L, 4, 4) (quaternions normalised; NaN stays NaN for the check)."""
+    if len(poses) == 0:
+        return np.zeros((0, 4, 4))
+    pos = np.array([[p.position.x, p.position.y, p.position.z] for p in poses], dtype=float)
+    quat = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w] for p in poses])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    return pose_to_matrix(pos, quat)
 
 
 def check_plan(T_base_fork_plan, T_base_mouth_plan, T_base_fork_now, limits: ExecutionLimits) -> np.ndarray:
@@ -101,12 +118,19 @@ def check_plan(T_base_fork_plan, T_base_mouth_plan, T_base_fork_now, limits: Exe
 class BiteExecution:
     """Follow ``T_mouth_fork`` (L, 4, 4), then retract ``retract_distance`` [m] (0: none).
     ``base_frame``: the path is fixed in base (the caller ticks with T_base_mouth = identity and no
-    mouth checks apply: a move away from the person, e.g. a perception view); no retract then."""
+    mouth checks apply: a move away from the person, e.g. a perception view); no retract then.
+    ``hold_duration`` [s]: the hold at the goal (see the module docstring); 0: none."""
 
     def __init__(self, T_mouth_fork, params: FollowerParams, limits: ExecutionLimits, retract_distance: float = 0.0,
-                 base_frame: bool = False):
+                 base_frame: bool = False, hold_duration: float = 0.0):
         if base_frame and retract_distance != 0.0:
             raise ValueError("retract_distance: must be 0 for a path fixed in base (no mouth axis)")
+        if not (math.isfinite(hold_duration) and 0.0 <= hold_duration <= MAX_HOLD):
+            raise ValueError(f"hold_duration: must be in [0, {MAX_HOLD:g}] s, got {hold_duration!r}")
+        if hold_duration > 0.0 and (base_frame or not len(T_mouth_fork)):
+            raise ValueError("hold_duration: needs a path relative to the mouth (not base_frame, not empty)")
+        self.hold_duration = float(hold_duration)
+        self._held = 0.0
         self.base_frame = bool(base_frame)
         if not (math.isfinite(retract_distance) and 0.0 <= retract_distance <= 0.3):
             raise ValueError(f"retract_distance: must be in [0, 0.3] m, got {retract_distance!r}")
@@ -153,23 +177,45 @@ class BiteExecution:
         if not force_age <= lim.force_timeout:
             return self._end(Outcome.ABORTED_FORCE, f"no compensated force for {force_age * 1e3:.0f} ms "
                                                     "(moving blind)")
+        lost = ""
         if math.isinf(mouth_lost_for):
-            return self._end(Outcome.MOUTH_LOST, "the mouth is not detected")
-        if not mouth_lost_for <= lim.mouth_timeout:
-            return self._end(Outcome.MOUTH_LOST, f"no mouth for {mouth_lost_for:.2f} s "
-                                                 f"(limit {lim.mouth_timeout:g} s)")
-        if not mouth_jump <= lim.max_mouth_jump:
-            return self._end(Outcome.MOUTH_LOST, f"the mouth jumped {mouth_jump * 1e3:.0f} mm between two "
-                                                 f"messages (limit {lim.max_mouth_jump * 1e3:.0f} mm): not tracked")
+            lost = "the mouth is not detected"
+        elif not mouth_lost_for <= lim.mouth_timeout:
+            lost = f"no mouth for {mouth_lost_for:.2f} s (limit {lim.mouth_timeout:g} s)"
+        elif not mouth_jump <= lim.max_mouth_jump:
+            lost = (f"the mouth jumped {mouth_jump * 1e3:.0f} mm between two messages (limit "
+                    f"{lim.max_mouth_jump * 1e3:.0f} mm): not tracked")
+        if lost and self.phase != "hold":
+            return self._end(Outcome.MOUTH_LOST, lost)
         if self.phase == "follow":
             cmd = self.follower.step(T_base_fork, T_base_mouth, dt)
             if not cmd.done:
                 return Tick(cmd.twist, None, "", cmd.progress, cmd.distance_to_goal, "follow")
             self.final_distance = cmd.distance_to_goal
+            if self.hold_duration > 0:
+                self.phase = "hold"
+                return Tick(ZERO.copy(), None, "", 1.0, cmd.distance_to_goal, "hold")
             if self.retract_distance <= 0:
                 return self._end(Outcome.SUCCEEDED, f"at the goal ({cmd.distance_to_goal * 1e3:.1f} mm)")
             self.phase = "retract"
+        if self.phase == "hold":
+            return self._hold(T_base_fork, T_base_mouth, dt, still=bool(lost))
         return self._retract(T_base_fork, T_base_mouth, dt)
+
+    def _hold(self, T_base_fork, T_base_mouth, dt: float, still: bool) -> Tick:
+        """At the goal: the last waypoint kept relative to the mouth (still in base when it is not tracked)."""
+        self._held += dt
+        if self._held >= self.hold_duration:
+            done = f"at the goal ({self.final_distance * 1e3:.1f} mm), held {self.hold_duration:g} s"
+            if self.retract_distance <= 0:
+                return self._end(Outcome.SUCCEEDED, done)
+            self.phase = "retract"
+            return self._retract(T_base_fork, T_base_mouth, dt)
+        if still:
+            return Tick(ZERO.copy(), None, "", 1.0, self.final_distance, "hold")
+        cmd = self.follower.step(T_base_fork, T_base_mouth, dt)  # the reference is at the end: a correction only
+        self.final_distance = cmd.distance_to_goal
+        return Tick(cmd.twist, None, "", 1.0, cmd.distance_to_goal, "hold")
 
     def _retract(self, T_base_fork, T_base_mouth, dt: float) -> Tick:
         t_mouth_fork = invert_transform(T_base_mouth) @ np.asarray(T_base_fork, dtype=float)

@@ -57,6 +57,8 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=_positive(600.0)),
     ParamDef("max_linear_speed", "float", 0.0, "fork speed of the transfer and back-out (0 = the follower's)",
              "m/s", range=Range(0.0, 0.25)),
+    ParamDef("hold_at_goal", "bool", True, "while the person bites, the follower keeps the fork at the goal relative "
+             "to the moving mouth, compliant (false: the arm stands still in base and a moving head presses on it)"),
 ))
 
 
@@ -77,6 +79,9 @@ class Settings:
     plan_timeout: float
     execute_timeout: float
     max_linear_speed: float
+    hold_at_goal: bool
+    bite_timeout: float
+    after_bite: float
 
 
 def build(values: dict) -> tuple[FeedConfig, Settings]:

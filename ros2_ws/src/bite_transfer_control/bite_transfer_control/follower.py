@@ -19,7 +19,9 @@ path moves with the person's head ("Our trajectory waypoints are adjusted relati
   it ("a proportional (P) controller ... was sufficient"), clamped so that linear speed <=
   max_linear_speed and angular speed <= max_angular_speed at every tick.  The bite is done
   when the reference has reached the end and the fork is within ``goal_tolerance`` [m] and
-  ``goal_angle_tolerance`` [rad] of the last waypoint.
+  ``goal_angle_tolerance`` [rad] of the last waypoint, or has stayed within ``settle_radius``
+  and ``follow_angle`` of it for ``settle_time`` [s] (the goal moves with the mouth estimate's
+  jitter, a few mm and degrees, and a fork chasing it within goal_tolerance may never arrive).
 
 Frames: twists are (vx, vy, vz, wx, wy, wz) of the fork_tip frame's origin, in base [m/s,
 rad/s]; poses (4, 4) homogeneous transforms.  Bad input (non-finite, not a rigid transform)
@@ -58,6 +60,11 @@ class FollowerParams:
     goal_angle_tolerance: float = 0.02  # [rad] ... and within this angle of it
     rotation_weight: float = 0.05  # [m/rad] rotation in the pose metric of densify
     spacing: float = 0.005  # [m, pose metric] densify: largest gap between targets
+    # [s] done too when the fork has stayed within settle_radius / follow_angle of the last waypoint
+    # this long after the reference reached it: a visually servoed goal jitters with the mouth
+    # estimate (its +y by degrees), and a fork chasing it within goal_tolerance never arrives
+    settle_time: float = 1.0
+    settle_radius: float = 0.005  # [m] (a fork held back at the lips, a centimetre short, still waits)
 
     def __post_init__(self):
         for name, v in self.__dict__.items():
@@ -118,6 +125,7 @@ class TrajectoryFollower:
         self._arc = np.concatenate([[0.0], np.cumsum(gaps)])
         self.s = 0.0  # [s] reference time along the path
         self.target = 0
+        self.settled = 0.0  # [s] the fork near the goal since the reference reached it
 
     @property
     def length(self) -> float:
@@ -163,6 +171,10 @@ class TrajectoryFollower:
         distance = float(np.linalg.norm(goal_dp))
         progress = self.s / end if end > 0 else 1.0
         if self.s >= end and distance <= p.goal_tolerance and goal_ang <= p.goal_angle_tolerance:
+            return FollowerCommand(np.zeros(6), True, 1.0, distance, len(self.path) - 1)
+        near = self.s >= end and distance <= p.settle_radius and goal_ang <= p.follow_angle
+        self.settled = self.settled + dt if near else 0.0
+        if self.settled >= p.settle_time:
             return FollowerCommand(np.zeros(6), True, 1.0, distance, len(self.path) - 1)
         target = t_mouth @ ref
         dp, rotvec = self._error(t_fork, target, vector=True)

@@ -44,3 +44,5 @@ feeding_coordinator:
     execute_timeout: 120.0
     # fork speed of the transfer and back-out (0 = the follower's) [m/s]; in [0, 0.25]
     max_linear_speed: 0.0
+    # while the person bites, the follower keeps the fork at the goal relative to the moving mouth, compliant (false: the arm stands still in base and a moving head presses on it)
+    hold_at_goal: true

@@ -24,6 +24,10 @@ trajectory_follower:
     goal_tolerance: 0.002
     # ... and within this angle of it [rad]; in (0, 0.5]
     goal_angle_tolerance: 0.02
+    # done too when the fork has stayed within settle_radius and follow_angle of the goal this long after the reference reached it (the goal moves with the mouth estimate) [s]; in (0, 30]
+    settle_time: 1.0
+    # see settle_time (a fork held back a centimetre short still waits) [m]; in (0, 0.05]
+    settle_radius: 0.005
     # rotation in the pose metric of the densified path [m/rad]; in (0, 1]
     rotation_weight: 0.05
     # largest gap between densified targets (pose metric) [m]; in (0, 0.05]

@@ -135,3 +135,81 @@ def test_a_path_fixed_in_base_turns_the_fork_in_place():
     with pytest.raises(ValueError, match="retract_distance: must be 0"):
         BiteExecution(check_plan(plan, np.eye(4), start, ExecutionLimits()), FollowerParams(), ExecutionLimits(),
                       retract_distance=0.02, base_frame=True)
+
+
+def _hold_run(execution, fork, mouth_at, steps, **inputs):
+    """Like run, with the mouth pose a function of the tick."""
+    base = {"mouth_lost_for": 0.0, "watchdog_fault": False, "watchdog_age": 0.005, "force": 0.1,
+            "force_age": 0.002}
+    ticks = []
+    for k in range(steps):
+        kw = {**base, **{name: (v(k) if callable(v) else v) for name, v in inputs.items()}}
+        tick = execution.tick(fork, mouth_at(k), DT, **kw)
+        ticks.append(tick)
+        if tick.outcome is not None:
+            break
+        fork = integrate_twist(fork, tick.twist, DT)
+    return fork, ticks
+
+
+def _moved(dy: float) -> np.ndarray:
+    t = M.copy()
+    t[:3, 3] += np.array([0.0, dy, 0.0])
+    return t
+
+
+def test_the_hold_at_the_goal_follows_the_head_and_ends_when_it_runs_out():
+    """hold_duration: at the goal the fork stays there relative to the mouth (the head moves 1 cm
+    while the person bites: the fork goes with it); a lost mouth holds it still in base instead of
+    ending the bite; the hold ends SUCCEEDED when it runs out."""
+    plan = straight_plan()
+    execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits(),
+                              hold_duration=3.0)
+    state = {"hold_k": None}
+
+    def mouth_at(k):  # still until the hold; then 1 cm along base y over 0.5 s
+        if state["hold_k"] is None and execution.phase == "hold":
+            state["hold_k"] = k
+        if state["hold_k"] is None:
+            return M
+        return _moved(0.01 * min(1.0, (k - state["hold_k"]) * DT / 0.5))
+
+    def lost(k):  # the food hides the mouth for 0.5 s, 1.5 s into the hold
+        h = state["hold_k"]
+        return math.inf if h is not None and 1.5 <= (k - h) * DT < 2.0 else 0.0
+
+    fork, ticks = _hold_run(execution, plan[0].copy(), mouth_at, 20000, mouth_lost_for=lost)
+    assert ticks[-1].outcome == Outcome.SUCCEEDED and "held 3 s" in ticks[-1].message, ticks[-1].message
+    held = [t for t in ticks if t.phase == "hold"]
+    assert len(held) * DT == pytest.approx(3.0, abs=0.01)
+    h = state["hold_k"]
+    # the hold ran out with the fork at the goal of the moved mouth (within 2 mm)
+    goal_now = _moved(0.01) @ invert_transform(M) @ plan[-1]
+    assert execution.final_distance < 0.002
+    assert np.linalg.norm(fork[:3, 3] - goal_now[:3, 3]) < 0.002
+    lost_ticks = ticks[h + int(1.5 / DT) + 1:h + int(2.0 / DT) - 1]
+    assert lost_ticks and all(t.twist.tolist() == [0.0] * 6 and t.outcome is None for t in lost_ticks)
+
+
+@pytest.mark.parametrize("inputs, outcome", [
+    ({"cancel": lambda k: k > 3000}, Outcome.CANCELED),
+    ({"force": lambda k: 0.1 if k <= 3000 else 3.5}, Outcome.ABORTED_FORCE),
+    ({"watchdog_fault": lambda k: k > 3000}, Outcome.ABORTED_WATCHDOG),
+])
+def test_the_hold_ends_on_a_cancel_or_a_fault(inputs, outcome):
+    plan = straight_plan()
+    execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits(),
+                              hold_duration=30.0)
+    _, ticks = run(execution, plan[0].copy(), **inputs)
+    assert ticks[-1].outcome == outcome and ticks[-1].twist.tolist() == [0.0] * 6
+    assert ticks[-2].phase == "hold"  # (the plan takes < 3000 ticks: it ended in the hold)
+
+
+def test_a_bad_hold_is_refused():
+    plan = straight_plan()
+    t_mf = check_plan(plan, M, plan[0], ExecutionLimits())
+    for bad in (-1.0, math.nan, 61.0):
+        with pytest.raises(ValueError, match="hold_duration"):
+            BiteExecution(t_mf, FollowerParams(), ExecutionLimits(), hold_duration=bad)
+    with pytest.raises(ValueError, match="hold_duration"):
+        BiteExecution(t_mf, FollowerParams(), ExecutionLimits(), base_frame=True, hold_duration=1.0)

@@ -143,3 +143,23 @@ def test_the_reference_waits_for_a_fork_that_is_held_back():
     assert np.linalg.norm(cmd.twist[:3]) > 0.0  # it still asks to move on
     run = run_follower(follower, t_fork, lambda t: MOUTH)
     assert run.done and run.commands[0].progress == pytest.approx(held_progress, abs=0.01)
+
+
+@pytest.mark.parametrize("settle", [1.0, 30.0])
+def test_a_jittering_goal_settles(settle):
+    """The mouth estimate jitters (1 mm and 1.5 degrees per axis, each tick, at random): the fork never gets
+    within goal_tolerance and goal_angle_tolerance, but it stays within the follow radius: done after
+    settle_time there (with a settle_time beyond the run, it is not done)."""
+    rng = np.random.default_rng(0)
+    params = FollowerParams(settle_time=settle, goal_tolerance=0.0005, goal_angle_tolerance=0.005)
+    follower = TrajectoryFollower(WAYPOINTS, params)
+
+    def mouth_at(_t):
+        return MOUTH @ pose(rng.normal(0.0, 0.001, 3), rng.normal(0.0, np.radians(1.5), 3))
+
+    _, cmds, times = simulate(follower, MOUTH @ WAYPOINTS[0], mouth_at, t_max=follower.duration + 5.0)
+    if settle < 5.0:
+        assert cmds[-1].done and cmds[-1].distance_to_goal <= params.settle_radius
+        assert follower.duration + settle - 0.05 <= times[-1] <= follower.duration + settle + 2.0
+    else:
+        assert not any(c.done for c in cmds)

@@ -31,7 +31,6 @@ from bite_transfer_core.ros.messages import diagnostics_msg
 from bite_transfer_core.ros.polling import PolledSubscription
 from bite_transfer_core.ros.qos import LATCHED, best_effort, command
 from bite_transfer_core.ros.time import to_seconds
-from bite_transfer_core.transforms import pose_to_matrix
 from bite_transfer_msgs.action import ExecuteBite
 from bite_transfer_msgs.msg import MouthState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -43,22 +42,11 @@ from rclpy.task import Future
 from std_msgs.msg import Bool
 
 from bite_transfer_control import trajectory_follower_params as tp
-from bite_transfer_control.bite_execution import BiteExecution, Outcome, check_plan
+from bite_transfer_control.bite_execution import BiteExecution, Outcome, check_plan, pose_matrices
 from bite_transfer_control.rates import RateMeter
 
 SUPERVISION_PERIOD = 0.01  # [s] tick at least this often while a bite runs (the F/T stream silent)
 POLL_DEPTH = 20  # messages of a polled stream kept between two ticks
-
-
-def pose_matrices(poses) -> np.ndarray:
-    """geometry_msgs/Pose list -> (L, 4, 4) (quaternions normalised; NaN stays NaN for the check)."""
-    if len(poses) == 0:
-        return np.zeros((0, 4, 4))
-    pos = np.array([[p.position.x, p.position.y, p.position.z] for p in poses], dtype=float)
-    quat = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w] for p in poses])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    return pose_to_matrix(pos, quat)
 
 
 class TrajectoryFollowerNode(Node):
@@ -78,7 +66,7 @@ class TrajectoryFollowerNode(Node):
         self._force = (math.nan, -math.inf)
         self._active = None  # (goal_handle, BiteExecution, Future)
         self._last_tick = None
-        self._last_feedback = 0.0
+        self._last_feedback, self._fb_hold, self._watching = 0.0, False, False
         self._max_watchdog_age = 0.0  # [s] the oldest watchdog status a tick saw since the last diagnostics
         self.loop_rate = RateMeter()
         self._poses = PolledSubscription(self, PoseStamped, "/ee_pose", best_effort(POLL_DEPTH))
@@ -200,7 +188,8 @@ class TrajectoryFollowerNode(Node):
                 raise ValueError("plan.fork_poses: no waypoints (and no retract_distance)")
             return BiteExecution(np.zeros((0, 4, 4)), params, self.limits, goal.retract_distance)
         t_mouth_fork = check_plan(poses, t_mouth, self._fork[0], self.limits)
-        return BiteExecution(t_mouth_fork, params, self.limits, goal.retract_distance, base_frame=goal.base_frame)
+        return BiteExecution(t_mouth_fork, params, self.limits, goal.retract_distance, base_frame=goal.base_frame,
+                             hold_duration=goal.hold_duration)
 
     async def _execute(self, goal_handle):
         result = ExecuteBite.Result()
@@ -212,10 +201,11 @@ class TrajectoryFollowerNode(Node):
             goal_handle.abort()
             return result
         done = Future()
-        self._mouth_jump = 0.0
+        self._mouth_jump, self._fb_hold = 0.0, False
         self._active = (goal_handle, execution, done)
         self._last_tick = None
-        self.active_pub.publish(Bool(data=not execution.base_frame))  # the watchdog watches the mouth in a transfer
+        self._watching = not execution.base_frame
+        self.active_pub.publish(Bool(data=self._watching))  # the watchdog watches the mouth in a transfer
         outcome, message = await done
         result.status, result.message = int(outcome), message
         result.final_distance = float(execution.final_distance)
@@ -235,7 +225,11 @@ class TrajectoryFollowerNode(Node):
         goal_handle, execution, done = self._active
         self._drain()
         now = time.monotonic()
-        if self._stale(now, not execution.base_frame):
+        watch = not execution.base_frame and execution.phase != "hold"  # in the hold the food hides the mouth
+        if watch != self._watching:
+            self._watching = watch
+            self.active_pub.publish(Bool(data=watch))  # the watchdog watches the mouth in a transfer
+        if self._stale(now, watch):
             return
         dt = 1.0 / self.rate if self._last_tick is None else min(max(now - self._last_tick, 1e-4), 0.05)
         self._last_tick = now
@@ -259,15 +253,16 @@ class TrajectoryFollowerNode(Node):
                                   cancel=goal_handle.is_cancel_requested)
         self._publish(tick.twist)
         if tick.outcome is not None:
-            self._active = None
+            self._active, self._watching = None, False
             self.active_pub.publish(Bool(data=False))
             done.set_result((tick.outcome, tick.message))
-        elif now - self._last_feedback >= 1.0 / tp_value(self, "feedback_rate"):
-            self._last_feedback = now
+        elif (tick.phase == "hold") != self._fb_hold or now - self._last_feedback >= 1.0 / tp_value(self, "feedback_rate"):
+            self._last_feedback, self._fb_hold = now, tick.phase == "hold"  # (the hold's start at once)
             f = self._force[0]
             goal_handle.publish_feedback(ExecuteBite.Feedback(progress=float(tick.progress),
                                                               distance_to_goal=float(tick.distance_to_goal),
-                                                              force=float(f) if math.isfinite(f) else 0.0))
+                                                              force=float(f) if math.isfinite(f) else 0.0,
+                                                              holding=tick.phase == "hold"))
 
     def _publish(self, twist) -> None:
         sec, nsec = self.get_clock().now().seconds_nanoseconds()

@@ -34,6 +34,8 @@ from std_srvs.srv import Trigger
 from bite_transfer_control.feeding import Canceled, Food, ForceMonitor, PartFailed, back_out_path
 
 WAIT_STEP = 0.02  # [s] how often a wait looks at the cancel flag
+MAX_HOLD = 60.0   # [s] the follower's longest hold at the goal (ExecuteBite hold_duration)
+HOLD_MARGIN = 2.0  # [s] the hold outlasts the bite's wait by this (the coordinator ends it first)
 
 
 def status_name(interface, value: int) -> str:
@@ -76,6 +78,8 @@ class GraphParts:
         self._force = PolledSubscription(node, WrenchStamped, "/ft_sensor/compensated", best_effort(100), raw=True)
         self.cancel_requested = False
         self._active = None  # the running ExecuteBite goal's handle
+        self._holding = None  # (handle, {"f": its result future}, the timer's (timer, box, event)) while held
+        self._at_goal = threading.Event()
         self._transfer_start = 0.0  # [s, monotonic] the last transfer's start
 
     # --- the readers --------------------------------------------------------------------
@@ -131,21 +135,76 @@ class GraphParts:
         if not ready(timeout_sec=self.s.server_timeout):
             raise PartFailed("NO_SERVER", f"no {what} within {self.s.server_timeout:g} s")
 
-    def _goal(self, client, goal, timeout: float, what: str, track: bool = False):
-        """Send an action goal and wait for its result (the result message)."""
+    def _goal(self, client, goal, timeout: float, what: str, track: bool = False, until=None):
+        """Send an action goal and wait for its result (the result message).  ``until``: a
+        threading.Event the goal's feedback sets (e.g. "holding at the goal"): then return None
+        once it is set, the goal left running (tracked) for ``_release``."""
         self._server(client, what)
-        handle = self._wait(lambda: client.send_goal_async(goal), self.s.server_timeout, what, cancelable=False)
+        feedback = None if until is None else self._on_feedback
+        handle = self._wait(lambda: client.send_goal_async(goal, feedback_callback=feedback), self.s.server_timeout,
+                            what, cancelable=False)
         if handle is None or not handle.accepted:
             raise PartFailed("REJECTED", f"{what} refused the goal (busy?)")
         if track:
             self._active = handle
+        kept = False
         try:
-            return self._wait(handle.get_result_async, timeout, what, cancelable=False).result
+            if until is None:
+                return self._wait(handle.get_result_async, timeout, what, cancelable=False).result
+            box = {}
+            self._holding = (handle, box, self._on_group(lambda: box.setdefault("f", handle.get_result_async())))
+            end = time.monotonic() + timeout
+            while not until.wait(WAIT_STEP):
+                self.drain_force()
+                if "f" in box and box["f"].done():
+                    self.node.destroy_timer(self._holding[2][0])
+                    self._holding = None
+                    return box["f"].result().result
+                if time.monotonic() > end:
+                    raise PartFailed("TIMEOUT", f"{what}: not at the goal within {timeout:g} s")
+            kept = True
+            return None
         except PartFailed:
             self.stop_arm()
             raise
         finally:
-            self._active = None
+            if not kept:
+                self._active = None
+
+    def _on_feedback(self, msg) -> None:
+        if msg.feedback.holding:
+            self._at_goal.set()
+
+    def _held_result(self):
+        """The held goal's result message once it ended, else None."""
+        if self._holding is None:
+            return None
+        _, box, _ = self._holding
+        f = box.get("f")
+        return f.result().result if f is not None and f.done() else None
+
+    def _release(self) -> None:
+        """End the hold at the goal (cancel it) and wait for its result; PartFailed when it had ended
+        with a failure (e.g. ABORTED_FORCE: the person pushed on the fork)."""
+        if self._holding is None:
+            return
+        handle, box, (timer, _, _) = self._holding
+        try:
+            res = self._held_result()
+            if res is None:
+                self._on_group(handle.cancel_goal_async)
+                end = time.monotonic() + self.s.server_timeout
+                while (res := self._held_result()) is None:
+                    if time.monotonic() > end:
+                        raise PartFailed("TIMEOUT", f"/execute_bite: the hold did not end within "
+                                                    f"{self.s.server_timeout:g} s of its cancel")
+                    self.drain_force()
+                    time.sleep(WAIT_STEP)
+            if res.status not in (ExecuteBite.Result.SUCCEEDED, ExecuteBite.Result.CANCELED):
+                raise PartFailed(status_name(ExecuteBite.Result, res.status), f"at the goal: {res.message}")
+        finally:
+            self.node.destroy_timer(timer)
+            self._holding, self._active = None, None
 
     def stop_arm(self) -> None:
         """Cancel the running /execute_bite goal, if any (the follower stops the arm at once)."""
@@ -210,10 +269,14 @@ class GraphParts:
             raise PartFailed(status_name(PlanBite.Response, res.status), res.message)
         return res.plan
 
-    def _follow(self, plan: BitePlan, mouth, base_frame: bool, what: str) -> None:
-        goal = ExecuteBite.Goal(plan=plan, mouth=mouth, base_frame=base_frame,
+    def _follow(self, plan: BitePlan, mouth, base_frame: bool, what: str, hold: float = 0.0) -> None:
+        goal = ExecuteBite.Goal(plan=plan, mouth=mouth, base_frame=base_frame, hold_duration=hold,
                                 max_linear_speed=self.s.max_linear_speed)
-        res = self._goal(self.execute_client, goal, self.s.execute_timeout, what, track=True)
+        self._at_goal.clear()
+        res = self._goal(self.execute_client, goal, self.s.execute_timeout, what, track=True,
+                         until=self._at_goal if hold > 0 else None)
+        if res is None:  # holding at the goal
+            return
         if res.status == ExecuteBite.Result.CANCELED and self.cancel_requested:
             raise Canceled()
         if res.status != ExecuteBite.Result.SUCCEEDED:
@@ -221,7 +284,9 @@ class GraphParts:
 
     def execute(self, plan, mouth) -> None:
         self._transfer_start = time.monotonic()  # (the person may bite before the goal's result is in)
-        self._follow(plan, mouth, False, "/execute_bite (trajectory_follower)")
+        # held at the goal (relative to the mouth) through the bite's wait, released by back_out
+        hold = min(MAX_HOLD, self.s.bite_timeout + self.s.after_bite + HOLD_MARGIN) if self.s.hold_at_goal else 0.0
+        self._follow(plan, mouth, False, "/execute_bite (trajectory_follower)", hold=hold)
 
     def wait_bite(self, mouth, timeout: float) -> bool:
         t0 = time.monotonic()
@@ -232,11 +297,15 @@ class GraphParts:
             self.drain_force()
             if self.monitor.pull > self.s.pull_force or any(t >= since for t in self._bites):
                 return True
+            res = self._held_result()
+            if res is not None and res.status not in (ExecuteBite.Result.SUCCEEDED, ExecuteBite.Result.CANCELED):
+                self._release()  # raises PartFailed with the follower's status
             time.sleep(WAIT_STEP)
         return False
 
     def back_out(self, plan, mouth) -> None:
         """Out along the plan reversed, relative to the mouth (base-fixed when the mouth is lost)."""
+        self._release()  # the hold at the goal ends first
         fork = self.latest("/ee_pose", 0.5)
         if fork is None:
             raise PartFailed("NO_EE_POSE", "no /ee_pose within 0.5 s: the fork's pose is unknown")
