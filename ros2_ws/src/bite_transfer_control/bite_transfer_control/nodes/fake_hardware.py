@@ -180,6 +180,7 @@ class FakeHardware(Node):
         self.loop.stop()
         if self.camera is not None:
             self.camera.stop()
+        self.out.outbox.close()  # what the loop posted last (e.g. the final food geometry) goes out first
         super().destroy_node()
 
 

@@ -7,10 +7,17 @@ ros/camera_publisher.py), the F/T stream
 offers a deadline (its staleness matters: 5 periods); the ground-truth food geometry is
 latched (transient local, depth 1); bites are reliable with history.
 
-Called from the physics and camera threads (rclpy publishers are thread-safe).
+Called from the physics and camera threads (rclpy publishers are thread-safe).  The reliable
+streams (the bites, the latched food geometry, the arm-stopped and faults-set events, the
+diagnostics) leave from a thread of their own (:class:`Outbox`): a reliable writer may block its
+caller while a reader is slow to acknowledge (Fast DDS: up to 100 ms), and the 1 kHz physics loop
+must not wait for that (at a bite, the F/T stream went silent 120 ms and the watchdog faulted).
 """
 
 from __future__ import annotations
+
+import queue
+import threading
 
 from bite_transfer_core.frames import ARM_JOINT_NAMES, BASE_FRAME, FORK_FRAME, FT_FRAME
 from bite_transfer_core.ros import messages
@@ -45,6 +52,34 @@ def food_msg(world, stamp: float) -> FoodGeometry:
                                        mass=world.params.food_density * float(world.food.volume))
 
 
+class Outbox:
+    """Publishes (publisher, message) pairs posted from any thread on one thread of its own, in
+    order; ``close()`` sends what is queued and stops."""
+
+    def __init__(self, name: str = "fake_hardware_outbox"):
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def post(self, publisher, msg) -> None:
+        self._queue.put((publisher, msg))
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            publisher, msg = item
+            try:
+                publisher.publish(msg)
+            except Exception:  # noqa: BLE001 (a publisher destroyed at shutdown)
+                pass
+
+    def close(self, timeout: float = 1.0) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout)
+
+
 class FakeHardwarePublishers:
     """Every publisher of the fake hardware; implements the loop's ``Sink``."""
 
@@ -66,6 +101,7 @@ class FakeHardwarePublishers:
         self.fault_pub = node.create_publisher(Header, "/sim/faults_set", EVENTS)
         self.camera_process = None  # a ros.camera_publisher.CameraProcess when the camera is on
         self.initial_volume = 0.0
+        self.outbox = Outbox()  # the reliable streams, off the physics thread
 
     # --- Sink ---------------------------------------------------------------------------
     def ft(self, stamp: float, force, torque) -> None:
@@ -93,7 +129,7 @@ class FakeHardwarePublishers:
         self.mouth_pub.publish(msg)
 
     def food(self, stamp: float, world) -> None:
-        self.food_pub.publish(food_msg(world, stamp))
+        self.outbox.post(self.food_pub, food_msg(world, stamp))
 
     def bite(self, stamp: float, event, world) -> None:
         msg = BiteEvent()
@@ -104,7 +140,7 @@ class FakeHardwarePublishers:
         msg.volume_taken = float(event.volume_taken)
         msg.volume_left = float(event.volume_left)
         msg.volume_initial = float(world.initial_volume)
-        self.bite_pub.publish(msg)
+        self.outbox.post(self.bite_pub, msg)
 
     def clock(self, stamp: float) -> None:
         if self.clock_pub is not None:
@@ -117,12 +153,12 @@ class FakeHardwarePublishers:
     def stopped(self, stamp: float, reason: str) -> None:
         """/sim/arm_stopped: when the arm was told to stop (std_msgs/Header: the time the first zero
         twist after a motion arrived, or the command timeout ran out; frame_id the reason)."""
-        self.stop_pub.publish(Header(stamp=stamp_msg(stamp), frame_id=reason))
+        self.outbox.post(self.stop_pub, Header(stamp=stamp_msg(stamp), frame_id=reason))
 
     def faults_set(self, stamp: float, names: list[str]) -> None:
         """/sim/faults_set: when fault parameters took effect (std_msgs/Header: the wall time the
         loop got them, frame_id the parameters' names, comma-separated)."""
-        self.fault_pub.publish(Header(stamp=stamp_msg(stamp), frame_id=",".join(names)))
+        self.outbox.post(self.fault_pub, Header(stamp=stamp_msg(stamp), frame_id=",".join(names)))
 
     def diagnostics(self, stamp: float, counters: dict) -> None:
         msg = DiagnosticArray()
@@ -132,4 +168,4 @@ class FakeHardwarePublishers:
         extra = self.camera_process.stats() if self.camera_process is not None else {}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in {**counters, **extra}.items()]
         msg.status = [status]
-        self.diag_pub.publish(msg)
+        self.outbox.post(self.diag_pub, msg)
