@@ -23,12 +23,15 @@
 #
 # The timeouts below are the ones that hold on a 2-core machine with the camera rendering and the
 # perception nodes fitting and tracking next to the 500 Hz loops (bringup perception_bench.py):
-# the watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts 0.12 s (0.05 s on a
-# graph without the camera), the camera at 5 Hz, the mouth (tracked per camera frame) allowed 1 s (the
-# head moves a few mm/s), the tracker bridging 1.5 s of a face hidden by the fork (the fork near the mouth, seen from the side) and not taking a
-# mouth 12 mm off its prediction (landmarks shifted by the fork in front of the face; the tracker's
-# fork_hold stays off here: in two runs with it, the transfer then did not reach its goal); the planner
-# and the food fit at a higher niceness than the camera and the tracker.
+# the watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts 0.2 s (0.05 s on a
+# graph without the camera; at 0.12 s, two of five demo runs ended on one 123-124 ms gap of the F/T
+# stream: the admittance controller still zeroes its twist after 20 ms without a compensated
+# reading, and the arm stops 0.1 s after its last command), the camera at 5 Hz, the mouth (tracked
+# per camera frame) allowed 1 s (the head moves a few mm/s), the tracker bridging 1.5 s of a face
+# hidden by the fork and not taking a mouth 12 mm off its prediction (the tracker's fork_hold stays
+# off here: in two runs with it, the transfer then did not reach its goal); at the goal the
+# follower holds the fork relative to the mouth while the person bites (the coordinator's
+# hold_at_goal); the planner and the food fit at a higher niceness than the camera and the tracker.
 ready_timeout: 90.0   # [s] every node must be up (in the ROS graph) within this
 
 nodes:
@@ -52,21 +55,21 @@ nodes:
     package: bite_transfer_control
     executable: admittance_controller
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/admittance_controller.yaml"]
-    parameters: {watchdog_timeout: 0.12}
+    parameters: {watchdog_timeout: 0.2}
     realtime: 35
 
   - name: watchdog
     package: bite_transfer_control
     executable: watchdog
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/watchdog.yaml"]
-    parameters: {ft_timeout: 0.12, mouth_timeout: 1.0}
+    parameters: {ft_timeout: 0.2, mouth_timeout: 1.0}
     realtime: 40
 
   - name: trajectory_follower
     package: bite_transfer_control
     executable: trajectory_follower
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/trajectory_follower.yaml"]
-    parameters: {watchdog_timeout: 0.12, mouth_timeout: 1.0}
+    parameters: {watchdog_timeout: 0.2, mouth_timeout: 1.0}
     realtime: 35
 
   - name: food_perception

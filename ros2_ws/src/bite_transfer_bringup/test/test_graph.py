@@ -46,7 +46,7 @@ def test_the_shipped_graph_parses_with_its_types():
     assert {n.name: n.realtime for n in spec.nodes if n.realtime} == {
         "fake_hardware": 45, "ft_compensator": 35, "admittance_controller": 35, "watchdog": 40,
         "trajectory_follower": 35, "mouth_tracker": 30}
-    assert spec.node("watchdog").parameters == {"ft_timeout": 0.12, "mouth_timeout": 1.0}
+    assert spec.node("watchdog").parameters == {"ft_timeout": 0.2, "mouth_timeout": 1.0}
 
 
 def test_the_installed_graph_resolves_every_node():
@@ -305,7 +305,7 @@ def test_a_launch_file_that_differs_is_caught(tmp_path):
     changes = [
         ('prefix="chrt -f 40"', 'prefix="chrt -f 41"', "watchdog.realtime: 40 (YAML) != 41 (launch)"),
         ('"camera_rate": 5.0', '"camera_rate": 5', "fake_hardware.parameters"),
-        ('{"watchdog_timeout": 0.12}', '{"watchdog_timeout": 0.12, "x": 1}', "admittance_controller.parameters"),
+        ('{"watchdog_timeout": 0.2}', '{"watchdog_timeout": 0.2, "x": 1}', "admittance_controller.parameters"),
         ('"config", "planner.yaml"', '"config", "planner2.yaml"', "planner.parameter_files"),
         ('executable="mouth_tracker"', 'executable="static_mouth"', "mouth_tracker.executable"),
         ('name="food_perception"', 'name="food"', "food_perception: only in the graph YAML"),
@@ -318,8 +318,8 @@ def test_a_launch_file_that_differs_is_caught(tmp_path):
         found = differences(GRAPH_YAML, changed)
         assert any(expected in d for d in found), (expected, found)
     # and a graph YAML that differs from the launch file
-    doc = open(GRAPH_YAML).read().replace("parameters: {ft_timeout: 0.12, mouth_timeout: 1.0}",
-                                          "parameters: {ft_timeout: 0.12, mouth_timeout: 1.0}\n"
+    doc = open(GRAPH_YAML).read().replace("parameters: {ft_timeout: 0.2, mouth_timeout: 1.0}",
+                                          "parameters: {ft_timeout: 0.2, mouth_timeout: 1.0}\n"
                                           "    remappings: {/mouth_state: /sim/mouth_state}")
     assert differences(write(tmp_path, doc), LAUNCH) == [
         "watchdog.remappings: [('/mouth_state', '/sim/mouth_state')] (YAML) != [] (launch)"]
