@@ -27,7 +27,7 @@
 # graph without the camera; at 0.12 s, two of five demo runs ended on one 123-124 ms gap of the F/T
 # stream: the admittance controller still zeroes its twist after 20 ms without a compensated
 # reading, and the arm stops 0.1 s after its last command), the camera at 5 Hz, the mouth (tracked
-# per camera frame) allowed 1 s (the head moves a few mm/s), the tracker bridging 1.5 s of a face
+# per camera frame) allowed 1 s (the head moves a few mm/s), the tracker bridging 2 s of a face
 # hidden by the fork and not taking a mouth 12 mm off its prediction (the tracker's fork_hold stays
 # off here: in two runs with it, the transfer then did not reach its goal); at the goal the
 # follower holds the fork relative to the mouth while the person bites (the coordinator's
@@ -83,7 +83,7 @@ nodes:
     package: bite_transfer_perception
     executable: mouth_tracker
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/mouth_tracker.yaml"]
-    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 1.5, max_innovation: 0.012}
+    parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 2.0, max_innovation: 0.012}
     realtime: 30   # the mouth is a safety stream (the follower and the watchdog stop on its silence); 5 ms a frame   # the camera's rate above: a frame is overdue after 1.5 periods
 
   - name: planner

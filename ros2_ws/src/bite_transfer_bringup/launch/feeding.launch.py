@@ -46,7 +46,7 @@ def generate_launch_description() -> LaunchDescription:
              prefix="nice -n 5", output="screen"),
         Node(package="bite_transfer_perception", executable="mouth_tracker", name="mouth_tracker",
              parameters=[os.path.join(perception, "config", "mouth_tracker.yaml"),
-                         {"camera_rate": 5.0, "frame_timeout": 1.0, "occlusion_bridge": 1.5,
+                         {"camera_rate": 5.0, "frame_timeout": 1.0, "occlusion_bridge": 2.0,
                           "max_innovation": 0.012}],
              prefix="chrt -f 30", output="screen"),
         Node(package="bite_transfer_planner", executable="planner", name="planner",
