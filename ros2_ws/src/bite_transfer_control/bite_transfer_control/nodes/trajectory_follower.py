@@ -256,8 +256,9 @@ class TrajectoryFollowerNode(Node):
             self._active, self._watching = None, False
             self.active_pub.publish(Bool(data=False))
             done.set_result((tick.outcome, tick.message))
-        elif (tick.phase == "hold") != self._fb_hold or now - self._last_feedback >= 1.0 / tp_value(self, "feedback_rate"):
-            self._last_feedback, self._fb_hold = now, tick.phase == "hold"  # (the hold's start at once)
+        elif (tick.phase == "hold") != self._fb_hold or \
+                now - self._last_feedback >= 1.0 / tp_value(self, "feedback_rate"):  # (the hold's start at once)
+            self._last_feedback, self._fb_hold = now, tick.phase == "hold"
             f = self._force[0]
             goal_handle.publish_feedback(ExecuteBite.Feedback(progress=float(tick.progress),
                                                               distance_to_goal=float(tick.distance_to_goal),
