@@ -317,10 +317,16 @@ def test_pushing_the_food_into_the_lips_gives_a_force_that_grows(sim):
     axis, centre = mouth[:3, 2], mouth[:3, 3]  # out of the mouth; its centre on the face plane
     try:
         def force_at(depth: float) -> float:
-            sim.move_to(centre + axis * depth)
+            goal = centre + axis * depth
+            for _ in range(3):  # (under load the probe's twists may come too late and be dropped: move again)
+                tip = sim.move_to(goal)
+                if np.linalg.norm(tip - goal) < 0.001:
+                    break
+            reached.append(round(float((tip - centre) @ axis) * 1e3, 2))  # [mm] out of the face plane
             f, _ = wrench(sim.collect("/ft_sensor/raw", 0.3))
             return float(np.linalg.norm(f.mean(0) - free))
 
+        reached = []
         sim.move_to(centre + axis * 0.04)
         free = wrench(sim.collect("/ft_sensor/raw", 0.3))[0].mean(0)
         depth = 0.04
@@ -328,7 +334,7 @@ def test_pushing_the_food_into_the_lips_gives_a_force_that_grows(sim):
             depth -= 0.002
             assert depth > -0.02, "no contact"
         forces = [force_at(depth - push) for push in (0.0, 0.002, 0.004, 0.006)]
-        assert np.all(np.diff(forces) > 0.3), forces  # about 400 N/m x 2 mm more each time
+        assert np.all(np.diff(forces) > 0.3), (forces, reached[-4:])  # about 400 N/m x 2 mm more each time
         assert forces[-1] > 1.5
         assert int(sim.counters()["contact steps (lips)"]) > 0
     finally:

@@ -14,8 +14,11 @@ are not sensor outputs (method, seed, start joints) and the stamp of the mouth t
 ``check`` (and tests/test_replay.py) replays a case's sensor topics with /clock (``Player(clock=)``)
 into fresh food_perception, mouth_tracker and planner nodes under ``use_sim_time``, asks for the food
 at the recorded time, then plans with what the fresh nodes made, and compares with the recorded
-outputs (:data:`TOLERANCES`).  ``--set`` changes a node's parameter for the replay (e.g.
-``planner.beta_c:=1.0``): what a deliberate change does to the comparison.
+outputs (:data:`TOLERANCES`).  The plan: its comfort, efficiency and total costs within 5 %; or, when
+the replay chose another goal whose total ties with the recorded one (within 1 %: a sub-mm change of
+the replayed mouth may pick either), the recorded plan among the replay's alternatives (``plan_tie``).
+``--set`` changes a node's parameter for the replay (e.g. ``planner.beta_c:=1.0``): what a deliberate
+change does to the comparison.
 """
 
 from __future__ import annotations
@@ -50,7 +53,8 @@ GRAPH_SETTINGS = {
     "feeding_coordinator": {"calibrate": "never", "max_bites": 1},
 }
 TOLERANCES = {"food_extents_mm": 2.0, "food_position_mm": 2.0, "food_volume_pct": 5.0, "mouth_position_mm": 3.0,
-              "mouth_normal_deg": 2.0, "mouth_matched_fraction": 0.8, "plan_cost_pct": 5.0, "plan_cost_abs": 0.01}
+              "mouth_normal_deg": 2.0, "mouth_matched_fraction": 0.8, "plan_cost_pct": 5.0, "plan_cost_abs": 0.01,
+              "plan_tie_pct": 1.0}
 
 
 def progress(text: str) -> None:
@@ -172,6 +176,7 @@ class ReplayOutcome:
     plan_message: str = ""
     plan_costs: dict = field(default_factory=dict)
     recorded_costs: dict = field(default_factory=dict)
+    plan_tie: bool = False  # the replay chose another goal of the same total cost; the recorded plan is an alternative
     failures: list = field(default_factory=list)
 
 
@@ -315,10 +320,21 @@ def _compare_plan(out: ReplayOutcome, res, recorded: list) -> None:
         out.failures.append("the bag holds no /bite_plan")
         return
     out.plan_costs, out.recorded_costs = costs_of(res.plan), costs_of(recorded[-1][1])
-    for key, want in out.recorded_costs.items():
-        got = out.plan_costs[key]
-        if not abs(got - want) <= max(t["plan_cost_abs"], t["plan_cost_pct"] / 100.0 * abs(want)):
-            out.failures.append(f"plan {key} cost {got:.4f}, recorded {want:.4f}")
+
+    def off(costs: dict) -> list[str]:
+        return [f"plan {key} cost {costs[key]:.4f}, recorded {want:.4f}" for key, want in out.recorded_costs.items()
+                if not abs(costs[key] - want) <= max(t["plan_cost_abs"], t["plan_cost_pct"] / 100.0 * abs(want))]
+
+    failures = off(out.plan_costs)
+    # two goals that tie on the planner's objective (the total within plan_tie_pct): a sub-mm change
+    # of the replayed mouth may pick either; it is the same answer when the recorded plan is one of
+    # the replay's alternatives (every cost within the tolerance)
+    tie = abs(out.plan_costs["total"] - out.recorded_costs["total"]) <= t["plan_tie_pct"] / 100.0 * abs(
+        out.recorded_costs["total"])
+    if failures and tie and any(not off(costs_of(a)) for a in res.alternatives):
+        out.plan_tie = True
+        failures = []
+    out.failures += failures
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -69,6 +69,10 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
     _p("ray_grid_m", "comfort rays along mouth y (M of the N x M grid)", range=_count(MAX_RAYS),
        constraint=f"ray_grid_n * ray_grid_m at most {MAX_RAYS} (one pybullet ray batch)"),
     _p("ray_grid_extent", "side of the square ray grid on the face plane", "m", range=POSITIVE),
+    _p("ray_centre_n", "extra rays around the mouth axis: an n x n grid, n odd (the axis included), 0: the "
+       "paper's N x M grid alone (it has no ray within half a cell of the axis)", range=Range(0, 15),
+       constraint="0 or odd"),
+    _p("ray_centre_pitch", "spacing of the extra rays around the mouth axis", "m", range=Range(0.0, 0.02, "(]")),
     _p("ray_z_max", "rays go from the face plane to z_max along the mouth axis", "m", range=POSITIVE),
     _p("comfort_z_min", "z is clamped to this in Eq. 12 (the cost is 0/0 at z = 0)", "m", range=POSITIVE),
     # goal distribution D_g (Section III-B, Appendix A)
@@ -167,9 +171,9 @@ def planner_params(values: dict) -> PlannerParams:
         raise ValueError(reason)
     changes = {k: tuple(float(x) for x in v) if k in ("offset_min", "offset_max") else v for k, v in given.items()}
     params = PlannerParams(**changes)  # its ValueError names the field (n_clusters <= n_samples, ...)
-    if params.ray_grid_n * params.ray_grid_m > MAX_RAYS:
+    if params.ray_grid_n * params.ray_grid_m + params.ray_centre_n ** 2 > MAX_RAYS:
         raise ValueError(f"ray_grid_n * ray_grid_m: at most {MAX_RAYS} rays (one pybullet ray batch), "
-                         f"got {params.ray_grid_n} x {params.ray_grid_m}")
+                         f"got {params.ray_grid_n} x {params.ray_grid_m} (and {params.ray_centre_n ** 2} centre rays)")
     return params
 
 

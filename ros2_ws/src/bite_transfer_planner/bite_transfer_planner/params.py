@@ -38,6 +38,12 @@ class PlannerParams:
     ray_grid_extent: float = 0.30  # [m] side length of the square grid on the face plane
     ray_z_max: float = 0.60       # [m] rays go from z = 0 to z = z_max along +z (mouth axis)
     comfort_z_min: float = 0.005  # [m] z is clamped to this in Eq. 12 (the cost is 0/0 at z = 0)
+    # Our departure: the cell-centred N x M grid has no ray within 9 mm of the mouth axis (16 x 16
+    # over 0.30 m), so a fork or food on the axis, where it ends, is invisible.  An odd n x n grid
+    # of extra rays at ray_centre_pitch around the axis (the axis itself included) sees it; the
+    # mean of Eq. 13 is then over N M + n^2 rays.  0: the paper's grid alone.
+    ray_centre_n: int = 3
+    ray_centre_pitch: float = 0.001  # [m] (a 3 mm tine on the axis is hit by the 8 rays around it)
 
     # --- goal distribution D_g (Section III-B, Appendix A) -------------------------
     # [rad] fork axis within this cone about -z_mouth. 90 deg = tines parallel to the face; past
@@ -114,7 +120,7 @@ class PlannerParams:
                     "mouth_height", "mouth_depth", "max_bites", "rrt_step", "rrt_knn",
                     "rrt_max_iterations", "rrt_goal_attempts", "rrt_timeout", "rrt_connect_steps", "edge_resolution",
                     "max_joint_step", "link_check_step", "max_linear_speed", "max_angular_speed",
-                    "max_joint_speed"]
+                    "max_joint_speed", "ray_centre_pitch"]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
@@ -125,6 +131,9 @@ class PlannerParams:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:
             raise ValueError(f"cap_half_angle: must be in (0, pi/2], got {self.cap_half_angle!r}")
+        if self.ray_centre_n < 0 or (self.ray_centre_n and self.ray_centre_n % 2 == 0):
+            raise ValueError(f"ray_centre_n: must be 0 or odd (a grid centred on the mouth axis), "
+                             f"got {self.ray_centre_n!r}")
         if not 0.0 < self.roll_limit <= math.pi:
             raise ValueError(f"roll_limit: must be in (0, pi], got {self.roll_limit!r}")
         if self.sampler not in ("projection", "learned"):

@@ -31,6 +31,10 @@ planner:
     ray_grid_m: 16
     # side of the square ray grid on the face plane [m]; in (0, inf)
     ray_grid_extent: 0.3
+    # extra rays around the mouth axis: an n x n grid, n odd (the axis included), 0: the paper's N x M grid alone (it has no ray within half a cell of the axis); in [0, 15]; 0 or odd
+    ray_centre_n: 3
+    # spacing of the extra rays around the mouth axis [m]; in (0, 0.02]
+    ray_centre_pitch: 0.001
     # rays go from the face plane to z_max along the mouth axis [m]; in (0, inf)
     ray_z_max: 0.6
     # z is clamped to this in Eq. 12 (the cost is 0/0 at z = 0) [m]; in (0, inf)

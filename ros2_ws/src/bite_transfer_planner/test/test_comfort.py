@@ -92,13 +92,38 @@ def test_spatial_cost_params_and_shapes():
 
 def test_ray_grid():
     gx, gy = ray_grid(PARAMS)
-    n = PARAMS.ray_grid_n * PARAMS.ray_grid_m
+    n = PARAMS.ray_grid_n * PARAMS.ray_grid_m + PARAMS.ray_centre_n ** 2
     assert gx.shape == gy.shape == (n,)
     half = PARAMS.ray_grid_extent / 2
     assert gx.min() == pytest.approx(-half + half / PARAMS.ray_grid_n)
     assert gx.max() == pytest.approx(half - half / PARAMS.ray_grid_n)
     np.testing.assert_allclose(np.sort(gx), np.sort(-gx))
     assert len({(a, b) for a, b in zip(gx, gy)}) == n
+    # the centre rays: the mouth axis itself and its 8 neighbours 1 mm away (along x and y)
+    centre = np.stack([gx[-9:], gy[-9:]], axis=1)
+    assert [0.0, 0.0] in centre.tolist() and np.abs(centre).max() == pytest.approx(0.001)
+    # the paper's grid alone: no ray within half a cell (9.4 mm) of the axis
+    gx0, gy0 = ray_grid(PARAMS.with_(ray_centre_n=0))
+    assert gx0.size == PARAMS.ray_grid_n * PARAMS.ray_grid_m
+    assert np.hypot(gx0, gy0).min() > 0.009
+    with pytest.raises(ValueError, match="ray_centre_n"):
+        PARAMS.with_(ray_centre_n=4)
+
+
+def test_a_tine_on_the_mouth_axis_raises_comfort_cost(robot):
+    """A 3 mm fork tine (a 3 x 3 x 40 mm box) on the mouth axis, 1-5 cm out of the mouth: with the
+    centre rays J_C > 0 (the axis ray's J_C^s is 0 by Eq. 12, its 8 neighbours 1 mm off are not);
+    with the paper's cell-centred 16 x 16 grid no ray hits it (J_C = 0)."""
+    tine = trimesh.creation.box(extents=(0.003, 0.003, 0.04))
+    at = translation(0.0, 0.0, 0.03)
+    costs = {}
+    for n in (0, 3):
+        with ComfortEvaluator(robot, tine.vertices, tine.faces, T_BASE_MOUTH_AWAY,
+                              PARAMS.with_(ray_centre_n=n)) as ev:
+            pts, ids = ev.hits(at, robot.home)
+            costs[n] = (ev.cost(at, robot.home), len(pts))
+    assert costs[0] == (0.0, 0)
+    assert costs[3][1] == 9 and costs[3][0] > 0.0, costs
 
 
 # --- Eq. 13 -------------------------------------------------------------------------------
@@ -118,16 +143,16 @@ def test_no_hits_gives_zero_and_is_real(ev_away, ev_default, robot):
 
 
 def test_exact_value_for_a_plate(ev_away, robot):
-    """A 6 x 6 cm plate 20 cm out, offset (3, 3) cm: the rays inside its footprint hit its near
-    face at z = 0.19 m; Eq. 13 averages Eq. 12 over all N*M rays."""
+    """A 6 x 6 cm plate 20 cm out, offset (3.25, 3.25) cm (clear of the centre rays): the rays inside
+    its footprint hit its near face at z = 0.19 m; Eq. 13 averages Eq. 12 over all the rays."""
     gx, gy = ray_grid(PARAMS)
-    inside = (gx > 0.0) & (gx < 0.06) & (gy > 0.0) & (gy < 0.06)
+    inside = (gx > 0.0025) & (gx < 0.0625) & (gy > 0.0025) & (gy < 0.0625)
     assert inside.sum() == 9
     pts = np.stack([gx[inside], gy[inside], np.full(inside.sum(), 0.19)], axis=1)
     expected = spatial_cost(pts, PARAMS).sum() / gx.size
-    got = ev_away.cost(translation(0.03, 0.03, 0.2), robot.home)
+    got = ev_away.cost(translation(0.0325, 0.0325, 0.2), robot.home)
     assert got == pytest.approx(expected, rel=1e-5)
-    hits, ids = ev_away.hits(translation(0.03, 0.03, 0.2), robot.home)
+    hits, ids = ev_away.hits(translation(0.0325, 0.0325, 0.2), robot.home)
     np.testing.assert_allclose(np.sort(hits[:, 0]), np.sort(pts[:, 0]), atol=1e-9)
     np.testing.assert_allclose(hits[:, 2], 0.19, atol=1e-5)
     assert {ev_away.body_names[i] for i in ids} == {"food"}

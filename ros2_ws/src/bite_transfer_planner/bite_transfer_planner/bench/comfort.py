@@ -82,7 +82,7 @@ def main(argv=None) -> None:
         print(f"goal q = {np.round(q, 3).tolist()}  J_C = {ev.cost(t_mf, q):.4f}")
         pts, ids = ev.hits(t_mf, q)
         names = sorted({ev.body_names[i] for i in ids})
-        print(f"hits: {len(pts)} of {params.ray_grid_n * params.ray_grid_m} rays on {names}")
+        print(f"hits: {len(pts)} of {params.ray_grid_n * params.ray_grid_m + params.ray_centre_n ** 2} rays on {names}")
 
         # comfort, the robot moving every call (two alternating configurations: no caching)
         q2 = q + 0.01

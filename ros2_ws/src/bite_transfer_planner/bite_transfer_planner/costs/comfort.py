@@ -11,10 +11,14 @@ mouth), steeper upward (r_up > r_down: the visual field).  z is clamped to
 
 Eq. 13, the comfort of a food pose: cast an N x M grid of rays from the face plane (z = 0,
 centred on the mouth, side ``ray_grid_extent``) along +z to ``ray_z_max`` against the robot
-links, the fork and the food; average J_C^s over the hit points, with the N*M rays as the
+links, the fork and the food; average J_C^s over the hit points, with the number of rays as the
 denominator (rays that hit nothing contribute 0)::
 
-    J_C(p) = 1/(N M) * sum_{h in H} J_C^s(h)
+    J_C(p) = 1/(N M + n^2) * sum_{h in H} J_C^s(h)
+
+Our departure: the n x n centre rays (``ray_centre_n``, ``ray_centre_pitch``) about the mouth
+axis, where the cell-centred grid has none within half a cell (9 mm at 16 x 16 over 0.30 m): a fork
+tine or a thin food on the axis was invisible.  ``ray_centre_n = 0`` is the paper's grid.
 
 Eq. 14 uses J_C(p_j, p_{j+1}) = J_C at the midpoint of an edge (``ComfortEvaluator.edge_cost``);
 the edge cost ||p_{j+1} - p_j|| (1 + gamma_C J_C) and the heuristic term beta_C J_C(p_g) are
@@ -74,16 +78,21 @@ def spatial_cost_xyz(x, y, z, params: PlannerParams) -> np.ndarray:
 
 
 def ray_grid(params: PlannerParams) -> tuple[np.ndarray, np.ndarray]:
-    """Ray origins on the face plane, cell-centred: (x (N*M,), y (N*M,)) [m] in the mouth frame.
+    """Ray origins on the face plane: (x (R,), y (R,)) [m] in the mouth frame, R = N*M + n^2.
 
-    N = ray_grid_n along mouth x, M = ray_grid_m along mouth y, square of side ray_grid_extent
-    centred on the mouth centre; x varies fastest.
+    The cell-centred grid: N = ray_grid_n along mouth x, M = ray_grid_m along mouth y, square of
+    side ray_grid_extent centred on the mouth centre, x varying fastest; then the centre grid:
+    n = ray_centre_n (odd, 0 = none) rays a side at ray_centre_pitch about the mouth axis (the
+    axis itself included), which the cell-centred grid misses by half a cell.
     """
     n, m, e = params.ray_grid_n, params.ray_grid_m, params.ray_grid_extent
     xs = (np.arange(n) + 0.5) / n * e - e / 2
     ys = (np.arange(m) + 0.5) / m * e - e / 2
     gx, gy = np.meshgrid(xs, ys)
-    return gx.ravel(), gy.ravel()
+    k = params.ray_centre_n
+    c = (np.arange(k) - (k - 1) / 2) * params.ray_centre_pitch
+    cx, cy = np.meshgrid(c, c)
+    return np.concatenate([gx.ravel(), cx.ravel()]), np.concatenate([gy.ravel(), cy.ravel()])
 
 
 def _pose_matrix(pos, quat) -> np.ndarray:
