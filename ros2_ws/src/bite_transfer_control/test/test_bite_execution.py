@@ -29,13 +29,15 @@ def straight_plan(start=0.06, end=-0.01, n=8) -> np.ndarray:
     return np.array(out)
 
 
-def run(execution, fork, steps=20000, **inputs):
+def run(execution, fork, steps=20000, mouth_at=None, **inputs):
+    """Tick ``execution`` with the fork integrating its twists; ``mouth_at(k)``: the mouth at tick k
+    (default M, still); ``inputs``: tick() keywords, values or functions of k."""
     base = {"mouth_lost_for": 0.0, "watchdog_fault": False, "watchdog_age": 0.005, "force": 0.1,
             "force_age": 0.002}
     ticks = []
     for k in range(steps):
         kw = {**base, **{name: (v(k) if callable(v) else v) for name, v in inputs.items()}}
-        tick = execution.tick(fork, M, DT, **kw)
+        tick = execution.tick(fork, M if mouth_at is None else mouth_at(k), DT, **kw)
         ticks.append(tick)
         if tick.outcome is not None:
             break
@@ -137,21 +139,6 @@ def test_a_path_fixed_in_base_turns_the_fork_in_place():
                       retract_distance=0.02, base_frame=True)
 
 
-def _hold_run(execution, fork, mouth_at, steps, **inputs):
-    """Like run, with the mouth pose a function of the tick."""
-    base = {"mouth_lost_for": 0.0, "watchdog_fault": False, "watchdog_age": 0.005, "force": 0.1,
-            "force_age": 0.002}
-    ticks = []
-    for k in range(steps):
-        kw = {**base, **{name: (v(k) if callable(v) else v) for name, v in inputs.items()}}
-        tick = execution.tick(fork, mouth_at(k), DT, **kw)
-        ticks.append(tick)
-        if tick.outcome is not None:
-            break
-        fork = integrate_twist(fork, tick.twist, DT)
-    return fork, ticks
-
-
 def _moved(dy: float) -> np.ndarray:
     t = M.copy()
     t[:3, 3] += np.array([0.0, dy, 0.0])
@@ -178,7 +165,7 @@ def test_the_hold_at_the_goal_follows_the_head_and_ends_when_it_runs_out():
         h = state["hold_k"]
         return math.inf if h is not None and 1.5 <= (k - h) * DT < 2.0 else 0.0
 
-    fork, ticks = _hold_run(execution, plan[0].copy(), mouth_at, 20000, mouth_lost_for=lost)
+    fork, ticks = run(execution, plan[0].copy(), mouth_at=mouth_at, mouth_lost_for=lost)
     assert ticks[-1].outcome == Outcome.SUCCEEDED and "held 3 s" in ticks[-1].message, ticks[-1].message
     held = [t for t in ticks if t.phase == "hold"]
     assert len(held) * DT == pytest.approx(3.0, abs=0.01)
