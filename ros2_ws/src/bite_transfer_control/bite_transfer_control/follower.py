@@ -64,7 +64,7 @@ class FollowerParams:
     # this long after the reference reached it: a visually servoed goal jitters with the mouth
     # estimate (its +y by degrees), and a fork chasing it within goal_tolerance never arrives
     settle_time: float = 1.0
-    settle_radius: float = 0.005  # [m] (a fork held back at the lips, a centimetre short, still waits)
+    settle_radius: float = 0.0025  # [m] (a fork held back at the lips, a centimetre short, still waits)
 
     def __post_init__(self):
         for name, v in self.__dict__.items():

@@ -38,7 +38,7 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("settle_time", "float", 1.0, "done too when the fork has stayed within settle_radius and follow_angle "
              "of the goal this long after the reference reached it (the goal moves with the mouth estimate)", "s",
              range=Range(0.0, 30.0, "(]")),
-    ParamDef("settle_radius", "float", 0.005, "see settle_time (a fork held back a centimetre short still waits)",
+    ParamDef("settle_radius", "float", 0.0025, "see settle_time (a fork held back a centimetre short still waits)",
              "m", range=Range(0.0, 0.05, "(]")),
     ParamDef("rotation_weight", "float", 0.05, "rotation in the pose metric of the densified path", "m/rad",
              range=Range(0.0, 1.0, "(]")),

@@ -27,7 +27,7 @@ trajectory_follower:
     # done too when the fork has stayed within settle_radius and follow_angle of the goal this long after the reference reached it (the goal moves with the mouth estimate) [s]; in (0, 30]
     settle_time: 1.0
     # see settle_time (a fork held back a centimetre short still waits) [m]; in (0, 0.05]
-    settle_radius: 0.005
+    settle_radius: 0.0025
     # rotation in the pose metric of the densified path [m/rad]; in (0, 1]
     rotation_weight: 0.05
     # largest gap between densified targets (pose metric) [m]; in (0, 0.05]

@@ -147,7 +147,7 @@ def test_the_reference_waits_for_a_fork_that_is_held_back():
 
 @pytest.mark.parametrize("settle", [1.0, 30.0])
 def test_a_jittering_goal_settles(settle):
-    """The mouth estimate jitters (1 mm and 1.5 degrees per axis, each tick, at random): the fork never gets
+    """The mouth estimate jitters (0.5 mm and 1.5 degrees per axis, each tick, at random): the fork never gets
     within goal_tolerance and goal_angle_tolerance, but it stays within the follow radius: done after
     settle_time there (with a settle_time beyond the run, it is not done)."""
     rng = np.random.default_rng(0)
@@ -155,7 +155,7 @@ def test_a_jittering_goal_settles(settle):
     follower = TrajectoryFollower(WAYPOINTS, params)
 
     def mouth_at(_t):
-        return MOUTH @ pose(rng.normal(0.0, 0.001, 3), rng.normal(0.0, np.radians(1.5), 3))
+        return MOUTH @ pose(rng.normal(0.0, 0.0005, 3), rng.normal(0.0, np.radians(1.5), 3))
 
     _, cmds, times = simulate(follower, MOUTH @ WAYPOINTS[0], mouth_at, t_max=follower.duration + 5.0)
     if settle < 5.0:
