@@ -71,6 +71,11 @@ class PlannerParams:
 
     sampler: str = "projection"  # goal check while sampling: projection (Algorithm 1) or learned (Appendix A MLP)
     learned_threshold: float = 0.8  # learned sampler: accept a goal above this predicted probability
+    # Learned sampler, our refinement of Appendix A's recheck of the cluster centres: when a
+    # cluster's representative fails the projection recheck, its next members (nearest the
+    # medoid, or most efficient first) are rechecked in turn, up to this many in all; 1 = the
+    # paper (the centre alone; its cluster is then lost).
+    learned_recheck: int = 4
 
     # --- sampler budgets ------------------------------------------------------------
     batch_size: int = 512         # B: poses per projection batch (Algorithm 1)
@@ -138,6 +143,8 @@ class PlannerParams:
             raise ValueError(f"roll_limit: must be in (0, pi], got {self.roll_limit!r}")
         if self.sampler not in ("projection", "learned"):
             raise ValueError(f"sampler: must be 'projection' or 'learned', got {self.sampler!r}")
+        if int(self.learned_recheck) != self.learned_recheck or not 1 <= self.learned_recheck <= 1000:
+            raise ValueError(f"learned_recheck: must be an integer in [1, 1000], got {self.learned_recheck!r}")
         if not 0.0 < self.learned_threshold < 1.0:
             raise ValueError(f"learned_threshold: must be in (0, 1), got {self.learned_threshold!r}")
         if self.min_inside_fraction >= 1.0:

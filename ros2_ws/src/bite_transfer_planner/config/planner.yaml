@@ -59,6 +59,8 @@ planner:
     sampler: projection
     # learned sampler: accept a goal above this predicted probability; in (0, 1)
     learned_threshold: 0.8
+    # learned sampler: cluster members rechecked in turn when a representative fails the projection recheck (1: the centre alone, the paper); in [1, 1000]
+    learned_recheck: 4
     # B: poses per projection batch (Algorithm 1); in [1, 100000]
     batch_size: 512
     # candidate budget of the sampler; in [1, 1000000000]

@@ -53,7 +53,8 @@ def test_dataset_labels_are_the_scene_check():
     scene = learned.random_scene(rng)
     goals = GoalDistribution.from_params(scene.params, scene.food.extents).sample(300, rng, scene.T_fork_food)
     np.testing.assert_allclose(data.X, learned.features(
-        learned.scene_features(scene.mouth, scene.food, scene.T_fork_food), goals), rtol=1e-6, atol=1e-7)
+        learned.scene_features(scene.mouth, scene.food, scene.T_fork_food), goals,
+        learned.food_points(scene.food, scene.T_fork_food)), rtol=1e-6, atol=1e-7)
     np.testing.assert_array_equal(
         data.y, scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, goals))
     assert 0.045 <= data.X[0, 0] <= 0.065 and 0.035 <= data.X[0, 1] <= 0.055
@@ -77,6 +78,37 @@ def test_learned_check_signature_and_sampling(model):
     assert truth.mean() > 0.2  # sample quality: far above the ~5 % base rate
     # the default constructor loads the shipped model
     assert learned.LearnedCheck().bind(scene)(scene.mouth, None, None, goals[:3]).shape == (3,)
+
+
+def test_fast_inference_is_the_network(model):
+    scene = Scene.build("celery", "vertical")
+    check = learned.make_learned_check(scene, model=model)
+    goals = GoalDistribution.from_params(scene.params, scene.food.extents).sample(
+        500, np.random.default_rng(3), scene.T_fork_food)
+    np.testing.assert_allclose(check.logits(scene.mouth, goals), model.logits(check._features(scene.mouth, goals)),
+                               rtol=1e-4, atol=1e-4)
+    # the points of P: the food's box corners and the fork's points, in the mouth frame
+    pts = learned.food_points(scene.food, scene.T_fork_food)
+    g = learned.goal_features(goals[:2], pts)
+    tip = goals[0] @ np.linalg.inv(scene.T_fork_food) @ np.array([0.0, 0.0, -0.06, 1.0])
+    np.testing.assert_allclose(g[0, 9 + 3 * 9:9 + 3 * 10], tip[:3], atol=1e-12)
+    assert np.all(g[:, 9:9 + 24].reshape(2, 8, 3).min(axis=1) < g[:, :3])
+
+
+def test_recheck_falls_back_on_the_next_member():
+    from bite_transfer_planner.goals.representatives import recheck_representatives
+
+    scene = Scene.build("strawberry", "horizontal")
+    goals = GoalDistribution.from_params(scene.params, scene.food.extents).sample(
+        400, np.random.default_rng(5), scene.T_fork_food)
+    ok = scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, goals)
+    bad, good = np.flatnonzero(~ok), np.flatnonzero(ok)
+    assert bad.size >= 3 and good.size >= 2
+    orders = [np.array([bad[0], bad[1], good[0]]), np.array([good[1], bad[2]]), np.array([bad[2]])]
+    idx, passed = recheck_representatives(scene, goals, orders, tries=4)
+    assert idx.tolist() == [good[0], good[1], bad[2]] and passed.tolist() == [True, True, False]
+    idx, passed = recheck_representatives(scene, goals, orders, tries=2)   # good[0] is third
+    assert idx.tolist() == [bad[0], good[1], bad[2]] and passed.tolist() == [False, True, False]
 
 
 def test_learned_sampling_filters_false_positives(model):

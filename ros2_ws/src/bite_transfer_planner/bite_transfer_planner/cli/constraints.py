@@ -5,6 +5,10 @@ projection check.
 
     bite-transfer constraints train --samples 1000000 --goals-per-scene 512 --epochs 20 --out F.pt
     bite-transfer constraints evaluate [--model PATH]
+    bite-transfer constraints compare --trials 100 --out DIR   # Table I -> DIR/table1.md, table1.json
+
+``compare`` exits 0 when both samplers planned at least one trial, 1 when not, 2 on a bad option
+and 130 when interrupted (what finished is written).
 """
 
 from __future__ import annotations
@@ -26,7 +30,10 @@ class ConstraintsVerb:
         tr = sub.add_parser("train", help="generate data, train and save a model")
         tr.add_argument("--samples", type=int, default=300_000)
         tr.add_argument("--goals-per-scene", type=int, default=2048)
-        tr.add_argument("--holdout", type=float, default=0.1, help="fraction of scenes held out")
+        tr.add_argument("--holdout", type=float, default=0.1,
+                        help="size of the holdout (unseen scenes, D_g draws only) as a fraction of --samples")
+        tr.add_argument("--boundary-fraction", type=float, default=0.5,
+                        help="share of each training scene's samples drawn near its feasible goals")
         tr.add_argument("--epochs", type=int, default=30)
         tr.add_argument("--batch-size", type=int, default=1024)
         tr.add_argument("--lr", type=float, default=3e-3)
@@ -43,8 +50,17 @@ class ConstraintsVerb:
         ev.add_argument("--threshold", type=float, default=0.5)
         ev.add_argument("--threads", type=int, default=2)
 
+        cp = sub.add_parser("compare", help="Table I: projection vs learned sampling, side by side with the paper")
+        cp.add_argument("--trials", type=int, default=100)
+        cp.add_argument("--seed", type=int, default=0, help="trial seed (the evaluate verb's trials)")
+        cp.add_argument("--workers", type=int, default=2)
+        cp.add_argument("--out", required=True, help="folder for table1.md and table1.json")
+        cp.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a PlannerParams override for both samplers (repeatable)")
+        cp.add_argument("--no-progress", action="store_true")
+
     def main(self, args: argparse.Namespace) -> int:
-        return train(args) if args.cmd == "train" else evaluate(args)
+        return {"train": train, "evaluate": evaluate, "compare": compare}[args.cmd](args)
 
 
 def train(args) -> int:
@@ -55,12 +71,15 @@ def train(args) -> int:
 
     torch.set_num_threads(args.threads)
     t0 = time.perf_counter()
-    data = learned.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True)
+    if not 0.0 < args.holdout < 1.0:
+        raise ValueError(f"holdout: must be in (0, 1), got {args.holdout}")
+    train_set = learned.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True,
+                                     boundary_fraction=args.boundary_fraction)
+    hold = learned.make_dataset(max(1, int(args.holdout * args.samples)), args.seed + 1, args.goals_per_scene)
     t_data = time.perf_counter() - t0
-    train_set, hold = data.split(args.holdout, seed=args.seed)
-    print(f"data: {len(data)} samples from {data.meta['n_scenes']} scenes in {t_data:.1f} s, "
-          f"{100 * data.positive_fraction:.2f} % constraint-satisfying; "
-          f"train {len(train_set)}, holdout {len(hold)}")
+    print(f"data: {len(train_set)} samples from {train_set.meta['n_scenes']} scenes in {t_data:.1f} s, "
+          f"{100 * train_set.positive_fraction:.2f} % constraint-satisfying ({100 * args.boundary_fraction:.0f} % "
+          f"drawn near feasible goals); holdout {len(hold)} D_g draws, {100 * hold.positive_fraction:.2f} %")
     model, hist = learned.train(train_set, hold, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                                 hidden=args.hidden, seed=args.seed, progress=False, log=print)
     model.meta["data_seconds"] = t_data
@@ -69,6 +88,11 @@ def train(args) -> int:
     print(f"trained in {model.meta['train_seconds']:.1f} s; holdout accuracy: non-colliding "
           f"{final['holdout_acc_pos']:.3f}, colliding {final['holdout_acc_neg']:.3f}, balanced "
           f"{final['holdout_acc_balanced']:.3f}; saved {out} ({out.stat().st_size / 1024:.1f} KiB)")
+    prob = model.predict_proba(hold.X)
+    print("  threshold  precision  recall (feasible)  acc infeasible")
+    for th in (0.5, 0.8, 0.9, 0.95, 0.98):
+        a = learned.accuracy(prob > th, hold.y)
+        print(f"  {th:9.2f}  {a['precision']:9.3f}  {a['pos']:17.3f}  {a['neg']:14.3f}")
     return 0
 
 
@@ -90,7 +114,7 @@ def evaluate(args) -> int:
     print(f"holdout: {len(hold)} samples from {hold.meta['n_scenes']} unseen scenes (seed {args.seed}), "
           f"{100 * hold.positive_fraction:.2f} % constraint-satisfying")
     print("  threshold  acc non-colliding  acc colliding  balanced  precision")
-    for th in sorted({args.threshold, 0.5, 0.8, 0.95}):
+    for th in sorted({args.threshold, 0.5, 0.8, 0.9, 0.95}):
         a = learned.accuracy(prob > th, hold.y)
         print(f"  {th:9.2f}  {a['pos']:17.3f}  {a['neg']:13.3f}  {a['balanced']:8.3f}  {a['precision']:9.3f}")
     rng = np.random.default_rng(args.seed + 1)
@@ -116,6 +140,42 @@ def evaluate(args) -> int:
     if quality:
         print(f"  sample quality (learned goals passing the true check): "
               f"{100 * np.mean(quality):.1f} +- {100 * np.std(quality):.1f} %")
+    return 0
+
+
+def compare(args) -> int:
+    """Table I (evaluation/table1.py): both samplers on ``--trials`` random trials."""
+    import os
+
+    from bite_transfer_planner.cli.evaluate import parse_params
+    from bite_transfer_planner.evaluation.table import write_json
+    from bite_transfer_planner.evaluation.table1 import table1, table1_markdown
+    from bite_transfer_planner.evaluation.trials import make_trials
+
+    if args.trials < 1:
+        raise ValueError(f"trials: must be at least 1, got {args.trials}")
+    if args.workers < 1:
+        raise ValueError(f"workers: must be at least 1, got {args.workers}")
+    from bite_transfer_planner.params import PlannerParams
+
+    params = parse_params(args.param) or PlannerParams()
+    os.makedirs(args.out, exist_ok=True)
+    res = table1(make_trials(args.trials, args.seed), args.workers, params, progress=not args.no_progress)
+    res["parameters"] = {"trials": args.trials, "seed": args.seed, "workers": args.workers, "param": list(args.param)}
+    md = table1_markdown(res, params.n_clusters, params.n_samples)
+    with open(os.path.join(args.out, "table1.md"), "w") as f:
+        f.write(md)
+    write_json(os.path.join(args.out, "table1.json"), res)
+    print(md)
+    print(f"{res['timing']['plans']} plans in {res['timing']['wall_s']:.1f} s with {args.workers} workers; "
+          f"wrote {args.out}/table1.md and table1.json")
+    if res["interrupted"]:
+        print("bite-transfer constraints compare: interrupted; partial results written", file=sys.stderr)
+        return 130
+    s = res["summary"]
+    if not (s["projection"]["n_success"] and s["learned"]["n_success"]):
+        print("bite-transfer constraints compare: a sampler planned no trial", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -124,7 +124,7 @@ def run(args) -> int:
         res = evaluate_table(make_trials(args.trials, args.seed), regimes, args.workers, params=params,
                              timeout=args.timeout, progress=progress)
         res["parameters"] = params_text
-        md = table_markdown(res["summary"], regimes, res["shape_checks"])
+        md = table_markdown(res["summary"], regimes, res["shape_checks"], res.get("paired"))
         with open(os.path.join(args.out, "table.md"), "w") as f:
             f.write(md)
         write_json(os.path.join(args.out, "results.json"), res)

@@ -22,11 +22,13 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
     from bite_transfer_planner.costs.comfort import ComfortCache
     from bite_transfer_planner.costs.model import Weights
     from bite_transfer_planner.evaluation.motion import MotionMeter
+    from bite_transfer_planner.evaluation.path_comfort import path_comfort
     from bite_transfer_planner.pipeline import Status
 
     rec = {"trial": trial.index, "regime": regime.name, "method": regime.method, "status": "ERROR",
            "message": "", "plan_time": None, "comfort_path": None, "comfort_goal": None,
            "efficiency": None, "distance_cost": None, "total_cost": None, "n_waypoints": None,
+           "comfort_length": None, "comfort_time": None, "comfort_samples": None,
            "goals": None, "reached": None, **{k: None for k in MOTION_METRICS}}
     t0 = time.perf_counter()
     scene = None
@@ -43,6 +45,7 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
             cache = ComfortCache(scene)
             try:
                 path = [cache.cost(t, q) for t, q in zip(plan.food_poses, plan.joints)]
+                rec.update(path_comfort(plan, cache))
             finally:
                 cache.close()
             rec.update(comfort_path=float(np.mean(path)), comfort_goal=float(plan.comfort_cost),
@@ -70,14 +73,17 @@ def _init_worker() -> None:
     _PLANNER = BitePlanner()
 
 
-def _worker(job) -> dict:
-    trial, regime, params, timeout = job
-    return run_plan(_PLANNER, trial, regime, params, timeout)
+def _worker(item) -> dict:
+    fn, job = item
+    return fn(_PLANNER, *job)
 
 
-def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = True) -> tuple[list[dict], bool]:
-    """Run (trial, regime, params, timeout) jobs; (records, interrupted).  ``workers`` <= 1 runs
-    in this process; otherwise a spawn pool whose workers each hold one BitePlanner."""
+def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = True,
+             fn=run_plan, sort_key=None) -> tuple[list[dict], bool]:
+    """Run jobs as ``fn(planner, *job)`` (default :func:`run_plan` of (trial, regime, params,
+    timeout)); (records, interrupted).  ``workers`` <= 1 runs in this process; otherwise a spawn
+    pool whose workers each hold one BitePlanner (``fn`` must be a module-level function).
+    Records are sorted by ``sort_key`` (default: trial, then regime)."""
     from tqdm import tqdm
 
     records: list[dict] = []
@@ -90,8 +96,8 @@ def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = Tru
 
             with BitePlanner() as planner:
                 try:
-                    for trial, regime, params, timeout in jobs:
-                        records.append(run_plan(planner, trial, regime, params, timeout))
+                    for job in jobs:
+                        records.append(fn(planner, *job))
                         bar.update(1)
                 except KeyboardInterrupt:
                     interrupted = True
@@ -99,7 +105,7 @@ def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = Tru
             ctx = mp.get_context("spawn")
             pool = ctx.Pool(min(workers, len(jobs)), initializer=_init_worker)
             try:
-                for rec in pool.imap_unordered(_worker, jobs, chunksize=1):
+                for rec in pool.imap_unordered(_worker, [(fn, job) for job in jobs], chunksize=1):
                     records.append(rec)
                     bar.update(1)
                 pool.close()
@@ -113,6 +119,6 @@ def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = Tru
                 pool.join()
     finally:
         bar.close()
-    records.sort(key=lambda r: (r["trial"], r["regime"]))
+    records.sort(key=sort_key or (lambda r: (r["trial"], r["regime"])))
     return records, interrupted
 

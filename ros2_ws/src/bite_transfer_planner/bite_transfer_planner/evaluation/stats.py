@@ -6,15 +6,20 @@ from __future__ import annotations
 
 import numpy as np
 
-METRICS = ("comfort_path", "comfort_goal", "efficiency")
+METRICS = ("comfort_path", "comfort_goal", "efficiency", "comfort_length", "comfort_time")
+COMFORT_METRICS = ("comfort_path", "comfort_length", "comfort_time", "comfort_goal")
 # how much the arm moves (evaluation.motion): raw only, summarised by median and max as well
 MOTION_METRICS = ("joint_travel", "max_joint_excursion", "fork_path", "peak_link_speed_near_face")
-METRIC_TITLES = {"comfort_path": "comfort (path mean J_C)", "comfort_goal": "comfort (goal J_C)",
-                 "efficiency": "efficiency (goal J_E)"}
+METRIC_TITLES = {"comfort_path": "comfort (waypoint mean J_C)", "comfort_goal": "comfort (goal J_C)",
+                 "efficiency": "efficiency (goal J_E)",
+                 "comfort_length": "comfort (J_C along the motion, length-weighted)",
+                 "comfort_time": "comfort (J_C along the motion, time-weighted)"}
 
 NORMALISATION = (
-    "Per trial, each metric (comfort_path = mean J_C over the plan's waypoints, comfort_goal = "
-    "J_C at the goal, efficiency = J_E at the goal) of each regime is divided by the largest value "
+    "Per trial, each metric (comfort_path = mean J_C over the plan's waypoints, comfort_length and "
+    "comfort_time = J_C along the densified motion of the food, fork and robot, weighted by fork travel "
+    "and by time (evaluation.path_comfort), comfort_goal = J_C at the goal, efficiency = J_E at the goal) "
+    "of each regime is divided by the largest value "
     "of that metric over the regimes evaluated for that trial in this run; values lie in [0, 1], "
     "1 = the worst regime on that trial. Only trials where every regime succeeded are used for the "
     "normalised mean +- std (std with ddof=0). Raw means are over each regime's successful plans.")
@@ -43,6 +48,8 @@ def normalise(records: list[dict], names: list[str]) -> dict:
             continue
         out[t] = {n: {} for n in names}
         for m in METRICS:
+            if any(regs[n].get(m) is None for n in names):   # a measure these records do not have
+                continue
             top = max(regs[n][m] for n in names)
             for n in names:
                 out[t][n][m] = float(regs[n][m] / top) if top > 0 else 0.0
@@ -63,12 +70,34 @@ def summarise(records: list[dict], names: list[str], n_trials: int) -> dict:
             "n_success": len(ok), "n_run": len(mine),
             "success_rate": len(ok) / len(mine) if mine else None,
             "statuses": statuses,
-            "normalised": {m: _stats([norm[t][n][m] for t in norm]) for m in METRICS},
-            "raw": {m: _stats([r[m] for r in ok]) for m in METRICS},
+            "normalised": {m: _stats([norm[t][n].get(m) for t in norm]) for m in METRICS},
+            "raw": {m: _stats([r.get(m) for r in ok]) for m in METRICS},
             "motion": {m: _stats([r.get(m) for r in ok], spread=True) for m in MOTION_METRICS},
             "plan_time": _stats([r["plan_time"] for r in mine]),
         }
     return summary
+
+
+def paired_test(records: list[dict], a: str, b: str, metrics=COMFORT_METRICS + ("efficiency",)) -> dict:
+    """Per metric, regime ``a`` against ``b`` on the trials where both succeeded: n, the median of
+    the paired differences a - b (raw), how often a is lower, and the two-sided p-value of the
+    Wilcoxon signed-rank test (scipy; None with fewer than 10 pairs or all differences 0)."""
+    from scipy.stats import wilcoxon
+
+    by = {}
+    for r in records:
+        if r["status"] == "SUCCESS" and r["regime"] in (a, b):
+            by.setdefault(r["trial"], {})[r["regime"]] = r
+    pairs = [v for v in by.values() if a in v and b in v]
+    out = {}
+    for m in metrics:
+        d = np.array([p[a][m] - p[b][m] for p in pairs if p[a].get(m) is not None and p[b].get(m) is not None])
+        p_value = None
+        if d.size >= 10 and np.any(d != 0):
+            p_value = float(wilcoxon(d).pvalue)
+        out[m] = {"n": int(d.size), "median_difference": float(np.median(d)) if d.size else None,
+                  "a_lower_fraction": float(np.mean(d < 0)) if d.size else None, "p_value": p_value}
+    return {"a": a, "b": b, "metrics": out}
 
 
 def shape_checks(summary: dict) -> dict:
@@ -84,8 +113,10 @@ def shape_checks(summary: dict) -> dict:
         return all(mean(name, m) <= mean(n, m) for n in regs if n != "fixed" and mean(n, m) is not None)
 
     out = {}
-    for c in ("comfort_path", "comfort_goal"):
+    for c in COMFORT_METRICS:
         have = mean("distance", c) is not None and mean("ce", c) is not None
+        if mean("ce", c) is None and mean("distance", c) is None and mean("high-comfort", c) is None:
+            continue   # a measure these records do not have
         out[f"distance_worse_{c}"] = bool(mean("distance", c) > mean("ce", c)) if have else None
         out[f"high_comfort_lowest_{c}"] = None if mean("high-comfort", c) is None else lowest("high-comfort", c)
     e = "efficiency"

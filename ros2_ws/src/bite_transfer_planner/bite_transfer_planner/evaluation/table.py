@@ -8,8 +8,16 @@ import json
 import time
 
 from bite_transfer_planner.evaluation.motion import FACE_RADIUS
+from bite_transfer_planner.evaluation.path_comfort import FORK_STEP, JOINT_STEP
 from bite_transfer_planner.evaluation.runner import run_jobs
-from bite_transfer_planner.evaluation.stats import NORMALISATION, shape_checks, summarise
+from bite_transfer_planner.evaluation.stats import (
+    COMFORT_METRICS,
+    METRIC_TITLES,
+    NORMALISATION,
+    paired_test,
+    shape_checks,
+    summarise,
+)
 from bite_transfer_planner.evaluation.trials import REGIMES, Regime, Trial
 
 # The paper's Table III (main_icra.tex, label tab:sim_quant): mean, std of the normalised
@@ -41,7 +49,33 @@ def _weights_text(reg: Regime) -> str:
     return "(" + ", ".join(f"{w:g}" for w in reg.weights) + ")"
 
 
-def table_markdown(summary: dict, regimes: list[Regime], checks: dict | None = None) -> str:
+def _p(x) -> str:
+    return "n/a" if x is None else (f"{x:.1e}" if x < 1e-3 else f"{x:.3f}")
+
+
+def comfort_markdown(summary: dict, regimes: list[Regime], paired: dict | None = None) -> list[str]:
+    """The section on the three comfort measures (raw J_C, mean ± std) and the paired test."""
+    lines = ["", f"Comfort of the motion (raw J_C, successful plans): the waypoint mean, then J_C along the plan "
+             f"densified to {FORK_STEP * 100:g} cm of fork travel and {JOINT_STEP:g} rad of joint motion (food, fork "
+             "and every link; evaluation.path_comfort), weighted by fork travel and by time, and at the goal.", "",
+             "| regime | " + " | ".join(METRIC_TITLES[m] for m in COMFORT_METRICS) + " |",
+             "|---|" + "---|" * len(COMFORT_METRICS)]
+    for reg in regimes:
+        raw = summary["regimes"][reg.name]["raw"]
+        lines.append(f"| {reg.label} | " + " | ".join(_pm(raw.get(m), 4) for m in COMFORT_METRICS) + " |")
+    if paired and paired.get("metrics"):
+        a, b = REGIMES[paired["a"]].label, REGIMES[paired["b"]].label
+        lines += ["", f"Paired by trial, {a} minus {b} (raw; Wilcoxon signed-rank, two-sided):", "",
+                  f"| metric | pairs | median difference | {a} lower | p |", "|---|---|---|---|---|"]
+        for m, st in paired["metrics"].items():
+            med = "n/a" if st["median_difference"] is None else f"{st['median_difference']:+.4f}"
+            low = "n/a" if st["a_lower_fraction"] is None else f"{100 * st['a_lower_fraction']:.0f} %"
+            lines.append(f"| {METRIC_TITLES.get(m, m)} | {st['n']} | {med} | {low} | {_p(st['p_value'])} |")
+    return lines
+
+
+def table_markdown(summary: dict, regimes: list[Regime], checks: dict | None = None,
+                   paired: dict | None = None) -> str:
     """Table III as Markdown: rows = regimes; normalised mean ± std, raw mean ± std, successes."""
     lines = [f"# Table III (simulation): {summary['n_complete']} of {summary['n_trials']} trials with every "
              "regime successful", "",
@@ -57,6 +91,7 @@ def table_markdown(summary: dict, regimes: list[Regime], checks: dict | None = N
                      f"{_pm(nrm['comfort_path'])} | {_pm(nrm['comfort_goal'])} | {_pm(nrm['efficiency'])} | "
                      f"{_pm(raw['comfort_path'], 3)} | {_pm(raw['comfort_goal'], 3)} | "
                      f"{_pm(raw['efficiency'], 3)} | {_pm(s['plan_time'])} |")
+    lines += comfort_markdown(summary, regimes, paired)
     lines += ["", "How much the arm moves (evaluation.motion; successful plans): joint travel = sum of |dq| over the "
               "7 joints, excursion = the largest range of one joint, link speed = the fastest robot surface point "
               f"within {FACE_RADIUS:g} m of the mouth.", "",
@@ -93,10 +128,11 @@ def evaluate_table(trials: list[Trial], regimes: list[Regime], workers: int, par
     wall = time.perf_counter() - t0
     names = [r.name for r in regimes]
     summary = summarise(records, names, len(trials))
+    paired = paired_test(records, "ce", "distance") if {"ce", "distance"} <= set(names) else None
     done = len({r["trial"] for r in records})
     return {"normalisation": NORMALISATION, "regimes": [r.to_dict() for r in regimes],
             "trials": [t.to_dict() for t in trials], "records": records, "summary": summary,
-            "shape_checks": shape_checks(summary), "paper_table_iii": PAPER_TABLE_III,
+            "shape_checks": shape_checks(summary), "paper_table_iii": PAPER_TABLE_III, "paired": paired,
             "interrupted": interrupted,
             "timing": {"wall_s": wall, "plans": len(records), "plans_per_s": len(records) / wall if wall else None,
                        "trials_per_s": done / wall if wall else None, "workers": workers}}

@@ -10,8 +10,15 @@ that predicts the label from
     M     food type one-hot (FOOD_TYPES), extents (3), volume^(1/3)        8
     p_f   T_fork_food: translation (3), rotation columns 1-2 (6)           9
     p_G   T_mouth_food: translation (3), rotation columns 1-2 (6)          9
+    P     the food's bounding-box corners and three points of the fork      33
+          (tip, 6 and 12 cm up the handle) in the mouth frame at p_G
 
-standardised with means/stds stored with the weights.  The labels are imbalanced (~1-5 %
+standardised with means/stds stored with the weights.  P (format 2, our addition) is a function
+of M, p_f and p_G, but one the network would otherwise have to learn: where the food's extreme
+points and the fork end up relative to the elliptical tube, which is what C0-C2 test.  It raised
+the precision of the accepted goals from 0.43-0.60 to (see README).  Inference runs in numpy with
+the scene's part of the first layer computed once per scene (:meth:`ConstraintModel.scene_logits`),
+so a candidate costs one 42-input layer and one hidden layer.  The labels are imbalanced (~1-5 %
 positives), so the BCE loss weights the positive class by n_neg / n_pos (the paper's
 "label shift" weighting).  The learned sampler may accept infeasible goals; as in the paper,
 an extra exact check of the cluster centres removes them (the pipeline passes
@@ -37,7 +44,7 @@ import numpy as np
 import torch
 from bite_transfer_core.geometry.foods import FOOD_TYPES
 from bite_transfer_core.geometry.mouth import MouthModel
-from bite_transfer_core.transforms import axis_angle_to_matrix, validate_transforms
+from bite_transfer_core.transforms import axis_angle_to_matrix
 from torch import nn
 
 from bite_transfer_planner.goals.sampling import GoalDistribution
@@ -45,7 +52,10 @@ from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.scene import PRESETS, Scene
 
 DEFAULT_MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "constraint_mlp.pt"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+# the fork points of P in the fork_tip frame [m]: the tine tips and two points up the handle
+FORK_POINTS = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.06], [0.0, 0.0, -0.12]])
+N_POINTS = 8 + len(FORK_POINTS)
 
 FEATURE_NAMES: tuple[str, ...] = (
     ("mouth_width", "mouth_height", "mouth_depth")
@@ -53,15 +63,18 @@ FEATURE_NAMES: tuple[str, ...] = (
     + ("food_extent_x", "food_extent_y", "food_extent_z", "food_volume_cbrt")
     + tuple(f"pf_t{a}" for a in "xyz") + tuple(f"pf_r{i}{j}" for j in (0, 1) for i in range(3))
     + tuple(f"goal_t{a}" for a in "xyz") + tuple(f"goal_r{i}{j}" for j in (0, 1) for i in range(3))
+    + tuple(f"p{k}_{a}" for k in range(N_POINTS) for a in "xyz")
 )
 N_SCENE_FEATURES = 20  # d_m, M, p_f: constant for a scene
-N_FEATURES = len(FEATURE_NAMES)  # 29
+N_FEATURES = len(FEATURE_NAMES)  # 62
 
 # Data-generation ranges (the paper: a superset of what the real world shows).
 SCALE_RANGE = (0.7, 1.3)            # per-axis food scale
 MOUTH_WIDTH_RANGE = (0.045, 0.065)  # [m]
 MOUTH_HEIGHT_RANGE = (0.035, 0.055)  # [m]
 EXTRA_ROTATION_DEG = 10.0           # [deg] largest random extra rotation of the preset p_f
+BOUNDARY_FRACTION = 0.5             # share of each scene's samples drawn near its feasible goals
+BOUNDARY_STEP = (0.003, math.radians(4.0))  # [m, rad] std of those perturbations
 
 
 # ----------------------------------------------------------------------------- features
@@ -82,25 +95,69 @@ def scene_features(mouth: MouthModel, food, T_fork_food) -> np.ndarray:
                            [float(food.volume) ** (1.0 / 3.0)], t_ff[:3, 3], _rot_cols(t_ff)])
 
 
-def goal_features(T_mouth_food) -> np.ndarray:
-    """(B, 9) features of goal food poses T_mouth_food (B, 4, 4); ValueError on bad shapes."""
+def food_points(food, T_fork_food) -> np.ndarray:
+    """(11, 3) points of P in the food frame: the 8 corners of the food's vertex bounding box,
+    then FORK_POINTS (fork_tip frame) moved into the food frame by inv(T_fork_food)."""
+    v = np.asarray(food.vertices, float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    t_ff = np.asarray(T_fork_food, float)
+    fork = (FORK_POINTS - t_ff[:3, 3]) @ t_ff[:3, :3]   # inv(T_fork_food) applied to the points
+    return np.vstack([corners, fork])
+
+
+def goal_features(T_mouth_food, points: np.ndarray) -> np.ndarray:
+    """(B, 42) features of goal food poses T_mouth_food (B, 4, 4): translation, rotation
+    columns, then ``points`` (11, 3) (food frame, :func:`food_points`) in the mouth frame;
+    ValueError on bad shapes or values."""
     t = _as_goal_batch(T_mouth_food)
-    return np.concatenate([t[:, :3, 3], _rot_cols(t)], axis=1)
+    pts = np.einsum("bij,kj->bki", t[:, :3, :3], points) + t[:, None, :3, 3]
+    return np.concatenate([t[:, :3, 3], _rot_cols(t), pts.reshape(len(t), -1)], axis=1)
+
+
+def goal_feature_map(points: np.ndarray) -> np.ndarray:
+    """(12, 42) M with ``goal_features(T, points) == pose_entries(T) @ M``: every goal feature is
+    linear in the pose's rotation and translation entries."""
+    pts = np.asarray(points, float).reshape(N_POINTS, 3)
+    m = np.zeros((12, 9 + 3 * N_POINTS))
+    for a in range(3):
+        m[9 + a, a] = 1.0                                # translation
+        for j in (0, 1):
+            m[a * 3 + j, 3 + j * 3 + a] = 1.0            # rotation column j, row a
+        for k in range(N_POINTS):
+            m[9 + a, 9 + 3 * k + a] = 1.0                # R p_k + t, component a
+            m[a * 3:a * 3 + 3, 9 + 3 * k + a] = pts[k]
+    return m
+
+
+def pose_entries(T_mouth_food) -> np.ndarray:
+    """(B, 12) float32 rotation entries (row-major) then translation of poses (B, 4, 4)."""
+    t = _as_goal_batch(T_mouth_food)
+    out = np.empty((len(t), 12), dtype=np.float32)
+    out[:, :9] = t[:, :3, :3].reshape(len(t), 9)
+    out[:, 9:] = t[:, :3, 3]
+    return out
 
 
 def _as_goal_batch(T_mouth_food) -> np.ndarray:
-    t = validate_transforms(T_mouth_food, "T_mouth_food")
-    if t.ndim != 3:
+    try:
+        t = np.asarray(T_mouth_food, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("T_mouth_food: not a numeric array") from None
+    if t.ndim != 3 or t.shape[1:] != (4, 4):
         raise ValueError(f"T_mouth_food: expected shape (B, 4, 4), got {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("T_mouth_food: not finite (contains NaN or infinite values)")
     return t
 
 
-def features(scene_feat: np.ndarray, T_mouth_food) -> np.ndarray:
-    """(B, 29) float32: the scene's (20,) features next to each goal's (9,)."""
+def features(scene_feat: np.ndarray, T_mouth_food, points: np.ndarray) -> np.ndarray:
+    """(B, 62) float32: the scene's (20,) features next to each goal's (42,)."""
     sf = np.asarray(scene_feat, float).reshape(-1)
     if sf.shape != (N_SCENE_FEATURES,):
         raise ValueError(f"scene_feat: expected shape ({N_SCENE_FEATURES},), got {sf.shape}")
-    g = goal_features(T_mouth_food)
+    g = goal_features(T_mouth_food, points)
     out = np.empty((len(g), N_FEATURES), dtype=np.float32)
     out[:, :N_SCENE_FEATURES] = sf
     out[:, N_SCENE_FEATURES:] = g
@@ -140,8 +197,13 @@ class Dataset:
 def random_scene(rng: np.random.Generator, params: PlannerParams | None = None,
                  extra_rotation_deg: float = EXTRA_ROTATION_DEG) -> Scene:
     """A random training scene: food type, per-axis scale in SCALE_RANGE, a preset p_f turned
-    by a random rotation of up to ``extra_rotation_deg`` about the fork tip, and a mouth of
-    width/height drawn from MOUTH_WIDTH_RANGE/MOUTH_HEIGHT_RANGE (depth from params)."""
+    about the fork tip (yaw about the tines within +-3 ``extra_rotation_deg``, tilts within
+    +-1.5 ``extra_rotation_deg``: a superset of the evaluation trials' +-20 and +-10 deg) and
+    moved along the tines so that the tips are inside the food (evaluation.trials.skewer, as
+    the trials and a real skewering do), and a mouth of width/height drawn from
+    MOUTH_WIDTH_RANGE/MOUTH_HEIGHT_RANGE (depth from params)."""
+    from bite_transfer_planner.skewering import extra_rotation, skewer
+
     params = params or PlannerParams()
     food_type = FOOD_TYPES[rng.integers(len(FOOD_TYPES))]
     preset = PRESETS[rng.integers(len(PRESETS))]
@@ -150,21 +212,40 @@ def random_scene(rng: np.random.Generator, params: PlannerParams | None = None,
     height = float(rng.uniform(*MOUTH_HEIGHT_RANGE))
     scene = Scene.build(food_type, preset, scale=tuple(scale), mouth_width=width,
                         mouth_height=height, params=params)
+    turn = np.eye(4)
     if extra_rotation_deg > 0:
-        axis = rng.normal(size=3)
-        axis /= np.linalg.norm(axis)
-        angle = math.radians(extra_rotation_deg) * float(rng.random())
-        turn = np.eye(4)
-        turn[:3, :3] = axis_angle_to_matrix(axis, angle)
-        scene = Scene(scene.food, turn @ scene.T_fork_food, scene.mouth, scene.T_base_mouth, params)
-    return scene
+        tilt = rng.uniform(-1.5, 1.5, size=2) * extra_rotation_deg
+        yaw = rng.uniform(-3.0, 3.0) * extra_rotation_deg
+        turn[:3, :3] = extra_rotation((tilt[0], tilt[1], yaw))
+    t_ff = skewer(scene.food, turn @ scene.T_fork_food)
+    return Scene(scene.food, t_ff, scene.mouth, scene.T_base_mouth, params)
+
+
+def perturb(T_mouth_food: np.ndarray, rng: np.random.Generator, step=BOUNDARY_STEP) -> np.ndarray:
+    """(B, 4, 4) copies of the poses moved by N(0, step[0]) [m] per axis and turned about a
+    random axis by |N(0, step[1])| [rad] about the food centre: samples near known ones."""
+    t = np.array(T_mouth_food, float)
+    axis = rng.normal(size=(len(t), 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    turn = axis_angle_to_matrix(axis, np.abs(rng.normal(0.0, step[1], size=len(t))))
+    t[:, :3, :3] = turn @ t[:, :3, :3]
+    t[:, :3, 3] += rng.normal(0.0, step[0], size=(len(t), 3))
+    return t
 
 
 def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: PlannerParams | None = None,
-                 extra_rotation_deg: float = EXTRA_ROTATION_DEG, progress: bool = False) -> Dataset:
+                 extra_rotation_deg: float = EXTRA_ROTATION_DEG, progress: bool = False,
+                 boundary_fraction: float = 0.0) -> Dataset:
     """``n`` labelled (features, label) samples from ceil(n / goals_per_scene) random scenes
     (:func:`random_scene`); goals from each scene's GoalDistribution, labels from
-    ``scene.goal_batch_check`` (the ground truth: projection C0 + C1 fork/hand + C2)."""
+    ``scene.goal_batch_check`` (the ground truth: projection C0 + C1 fork/hand + C2).
+
+    ``boundary_fraction``: this share of each scene's samples are :func:`perturb`-ed copies of
+    its feasible D_g draws (hard examples near the constraint boundary, where the accepted
+    goals' false positives come from); 0 (the default, and any holdout): D_g draws only, so
+    accuracies are those the sampler sees."""
+    if not 0.0 <= boundary_fraction < 1.0:
+        raise ValueError(f"boundary_fraction: must be in [0, 1), got {boundary_fraction!r}")
     if int(n) != n or n <= 0:
         raise ValueError(f"n: must be a positive integer, got {n!r}")
     if int(goals_per_scene) != goals_per_scene or goals_per_scene <= 0:
@@ -186,13 +267,22 @@ def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: Pla
         scene = random_scene(rng, params, extra_rotation_deg)
         m = min(per, n - pos)
         dist = GoalDistribution.from_params(scene.params, scene.food.extents)
-        goals = dist.sample(m, rng, scene.T_fork_food)
-        X[pos:pos + m] = features(scene_features(scene.mouth, scene.food, scene.T_fork_food), goals)
-        y[pos:pos + m] = scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, goals)
+        label = scene.goal_batch_check
+        m_near = int(round(boundary_fraction * m))
+        goals = dist.sample(m - m_near, rng, scene.T_fork_food)
+        ok = label(scene.mouth, scene.food.vertices, scene.food.edges, goals)
+        if m_near:
+            pool = goals[ok] if ok.any() else goals
+            near = perturb(pool[rng.integers(len(pool), size=m_near)], rng)
+            goals = np.concatenate([goals, near])
+            ok = np.concatenate([ok, label(scene.mouth, scene.food.vertices, scene.food.edges, near)])
+        pts = food_points(scene.food, scene.T_fork_food)
+        X[pos:pos + m] = features(scene_features(scene.mouth, scene.food, scene.T_fork_food), goals, pts)
+        y[pos:pos + m] = ok
         groups[pos:pos + m] = k
         pos += m
     meta = {"seed": int(seed), "goals_per_scene": per, "n_scenes": n_scenes,
-            "extra_rotation_deg": float(extra_rotation_deg)}
+            "extra_rotation_deg": float(extra_rotation_deg), "boundary_fraction": float(boundary_fraction)}
     return Dataset(X, y, groups, meta)
 
 
@@ -211,6 +301,45 @@ class ConstraintModel:
         self.mean = torch.as_tensor(np.asarray(mean, np.float32).reshape(N_FEATURES))
         self.std = torch.as_tensor(np.asarray(std, np.float32).reshape(N_FEATURES))
         self.meta = dict(meta or {})
+        self._np = None
+
+    def _weights(self):
+        """The layers as float32 numpy arrays, the normalisation folded into the first layer."""
+        if self._np is None:
+            lin = [m for m in self.net if isinstance(m, nn.Linear)]
+            w = [m.weight.detach().numpy().astype(np.float32) for m in lin]
+            b = [m.bias.detach().numpy().astype(np.float32) for m in lin]
+            mean, std = self.mean.numpy(), self.std.numpy()
+            w0 = w[0] / std                    # W (x - mean) / std = (W / std) x - (W / std) mean
+            b0 = b[0] - w0 @ mean
+            self._np = (np.ascontiguousarray(w0[:, :N_SCENE_FEATURES]),
+                        np.ascontiguousarray(w0[:, N_SCENE_FEATURES:].T),
+                        b0, [np.ascontiguousarray(x.T) for x in w[1:]], b[1:])
+        return self._np
+
+    def scene_logits(self, scene_feat: np.ndarray, goal_map: np.ndarray | None = None):
+        """A function G (B, 42) -> (B,) logits for one scene's (20,) features: the scene's part of
+        the first layer is computed here once, a call costs the goal part and the hidden layers
+        (numpy float32; equal to :meth:`logits` on the concatenated features to rounding).
+        With ``goal_map`` M (12, 42) (:func:`goal_feature_map`) the function takes the pose
+        entries (B, 12) instead (:func:`pose_entries`), M folded into the first layer."""
+        ws, wg, b0, wh, bh = self._weights()
+        if goal_map is not None:
+            wg = np.ascontiguousarray((np.asarray(goal_map, np.float64) @ wg).astype(np.float32))
+        bias = (ws @ np.asarray(scene_feat, np.float32) + b0).astype(np.float32)
+
+        def run(G: np.ndarray) -> np.ndarray:
+            h = np.asarray(G, np.float32) @ wg
+            h += bias
+            np.maximum(h, 0.0, out=h)
+            for k, (w, b) in enumerate(zip(wh, bh)):
+                h = h @ w
+                h += b
+                if k < len(wh) - 1:
+                    np.maximum(h, 0.0, out=h)
+            return h[:, 0]
+
+        return run
 
     def logits(self, X) -> np.ndarray:
         """(B,) logits for features X (B, 29)."""
@@ -410,10 +539,14 @@ class LearnedCheck:
         path = Path(model_path) if model_path is not None else DEFAULT_MODEL_PATH
         self.model = model if model is not None else _cached_model(str(path.resolve()))
         self.threshold = float(threshold)
+        self._logit_threshold = math.log(self.threshold / (1.0 - self.threshold))
         self.scene = scene
-        self._food_feat = None
+        self._food_feat = self._points = None
+        self._nets: dict = {}
         if scene is not None:
             self._food_feat = scene_features(scene.mouth, scene.food, scene.T_fork_food)
+            self._points = food_points(scene.food, scene.T_fork_food)
+            self._goal_map = goal_feature_map(self._points)
 
     def bind(self, scene: Scene, threshold: float | None = None) -> LearnedCheck:
         """A check for ``scene`` sharing this one's model."""
@@ -422,19 +555,32 @@ class LearnedCheck:
 
     def probabilities(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
         """(B,) predicted probability that each goal satisfies the constraints."""
-        return 1.0 / (1.0 + np.exp(-self.model.logits(self._features(mouth, T_mouth_food)).astype(float)))
+        return 1.0 / (1.0 + np.exp(-self.logits(mouth, T_mouth_food).astype(float)))
 
-    def _features(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
+    def logits(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
+        """(B,) logits of the goals (the scene's part of the network cached per mouth size)."""
         if self._food_feat is None:
             raise ValueError("LearnedCheck: not bound to a scene (use bind(scene))")
         if not isinstance(mouth, MouthModel):
             raise ValueError(f"mouth: expected a MouthModel, got {type(mouth).__name__}")
+        key = (mouth.width, mouth.height, mouth.depth)
+        net = self._nets.get(key)
+        if net is None:
+            sf = self._food_feat.copy()
+            sf[:3] = key
+            net = self._nets[key] = self.model.scene_logits(sf, self._goal_map)
+        return net(pose_entries(T_mouth_food))
+
+    def _features(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
+        """(B, 62) features of the goals (for :meth:`ConstraintModel.logits`)."""
+        if self._food_feat is None:
+            raise ValueError("LearnedCheck: not bound to a scene (use bind(scene))")
         sf = self._food_feat.copy()
         sf[:3] = (mouth.width, mouth.height, mouth.depth)
-        return features(sf, T_mouth_food)
+        return features(sf, T_mouth_food, self._points)
 
     def __call__(self, mouth: MouthModel, vertices, edges, T_mouth_food) -> np.ndarray:
-        return self.model.predict(self._features(mouth, T_mouth_food), self.threshold)
+        return self.logits(mouth, T_mouth_food) > self._logit_threshold
 
 
 def make_learned_check(scene: Scene, threshold: float = 0.5, model_path=None,

@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from bite_transfer_core.metric import pairwise_pose_distance
 
 from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.efficiency import efficiency_cost
@@ -55,13 +56,42 @@ class GoalSet:
         return self.sampling.goals[self.clustering.medoid_indices]
 
 
-def _check_goal(scene: Scene, T_mouth_food: np.ndarray, q_seed, relabel: bool) -> GoalCheck:
-    """The exact goal check; with ``relabel``, the scene's C0-C2 batch check first (for goals
-    sampled with an approximate check)."""
-    if relabel and not scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges,
-                                              T_mouth_food[None])[0]:
-        return GoalCheck(False, np.zeros(7), "sampler false positive (fails the projection/C2 check)")
-    return scene.exact_goal_check(T_mouth_food, q_seed)
+def recheck_order(scene: Scene, samples: np.ndarray, clusters: ClusteringResult,
+                  by_efficiency: bool) -> list[np.ndarray]:
+    """Per cluster, its members in the order a representative is taken: by J_E (Eq. 9) with
+    ``by_efficiency``, else the medoid first and then by pose distance from it."""
+    eff = efficiency_cost(scene.food, samples, scene.params.efficiency_root) if by_efficiency else None
+    out = []
+    for k, medoid in enumerate(clusters.medoid_indices):
+        members = np.flatnonzero(clusters.labels == k)
+        if eff is not None:
+            members = members[np.argsort(eff[members], kind="stable")]
+        else:
+            d = pairwise_pose_distance(samples[np.concatenate([[medoid], members])],
+                                       scene.params.rotation_weight)[0, 1:]
+            members = members[np.argsort(d, kind="stable")]
+        out.append(np.concatenate([[medoid], members[members != medoid]]) if eff is None else members)
+    return out
+
+
+def recheck_representatives(scene: Scene, samples: np.ndarray, orders: list[np.ndarray],
+                            tries: int) -> tuple[np.ndarray, np.ndarray]:
+    """For a sampler whose check may accept infeasible goals (the learned one): per cluster, the
+    first of its ordered members (:func:`recheck_order`) that passes the scene's C0-C2 check,
+    trying at most ``tries`` each, one batch per round; (indices (K,), passed (K,) bool).  A
+    cluster none of whose tried members passes keeps its first member, marked failed."""
+    idx = np.array([o[0] for o in orders], dtype=int)
+    passed = np.zeros(len(orders), dtype=bool)
+    for r in range(int(tries)):
+        todo = [k for k in range(len(orders)) if not passed[k] and r < len(orders[k])]
+        if not todo:
+            break
+        cand = np.array([orders[k][r] for k in todo], dtype=int)
+        ok = scene.goal_batch_check(scene.mouth, scene.food.vertices, scene.food.edges, samples[cand])
+        for k, i, good in zip(todo, cand, ok):
+            if good:
+                idx[k], passed[k] = i, True
+    return idx, passed
 
 
 def cluster_representatives(scene: Scene, samples: np.ndarray, clusters: ClusteringResult) -> np.ndarray:
@@ -80,6 +110,16 @@ def cluster_representatives(scene: Scene, samples: np.ndarray, clusters: Cluster
     return out
 
 
+def goal_distribution(scene: Scene, q_seed: np.ndarray | None = None) -> GoalDistribution:
+    """The D_g that :func:`find_goals` samples for ``scene`` and start joints ``q_seed``: the
+    roll limited about the start fork's (``params.roll_limit``) when a start is given."""
+    params = scene.params
+    reference = None
+    if q_seed is not None and params.roll_limit < math.pi:
+        reference = (scene.T_mouth_base @ scene.robot.fk(q_seed))[:3, :3]   # the start's fork in the mouth frame
+    return GoalDistribution.from_params(params, scene.food.extents, reference)
+
+
 def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
                q_seed: np.ndarray | None = None, distribution=None, prefer_efficient: bool = False,
                check=None) -> GoalSet:
@@ -96,9 +136,8 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
     """
     params = scene.params
     rng = np.random.default_rng(seed)
-    if distribution is None and q_seed is not None and params.roll_limit < math.pi:
-        reference = (scene.T_mouth_base @ scene.robot.fk(q_seed))[:3, :3]   # the start's fork in the mouth frame
-        distribution = GoalDistribution.from_params(params, scene.food.extents, reference)
+    if distribution is None:
+        distribution = goal_distribution(scene, q_seed)
     t0 = time.perf_counter()
     samples = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params, rng,
                                     check=check or scene.goal_batch_check, distribution=distribution)
@@ -111,9 +150,17 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
     clusters = cluster_goals(samples.goals, params.n_clusters, params.rotation_weight, seed)
     t2 = time.perf_counter()
     timings["clustering"] = t2 - t1
-    if prefer_efficient:
-        clusters.medoid_indices = cluster_representatives(scene, samples.goals, clusters)
-    checks = [_check_goal(scene, samples.goals[i], q_seed, check is not None) for i in clusters.medoid_indices]
+    if check is not None:   # an approximate sampler: recheck the representatives, falling back on members
+        orders = recheck_order(scene, samples.goals, clusters, prefer_efficient)
+        reps, relabelled = recheck_representatives(scene, samples.goals, orders, params.learned_recheck)
+        clusters.medoid_indices = reps
+        checks = [scene.exact_goal_check(samples.goals[i], q_seed) if ok else
+                  GoalCheck(False, np.zeros(7), "sampler false positive (fails the projection/C2 check)")
+                  for i, ok in zip(reps, relabelled)]
+    else:
+        if prefer_efficient:
+            clusters.medoid_indices = cluster_representatives(scene, samples.goals, clusters)
+        checks = [scene.exact_goal_check(samples.goals[i], q_seed) for i in clusters.medoid_indices]
     t3 = time.perf_counter()
     timings["checking"] = t3 - t2
     passed = [(i, c) for i, c in zip(clusters.medoid_indices, checks) if c.ok]
