@@ -9,12 +9,14 @@ from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasib
 from bite_transfer_planner.params import PlannerParams
 from bite_transfer_planner.scene import Scene
 
-# Measured for the shipped model on 100k holdout samples from 196 unseen scenes (seed 12345):
-# non-colliding 0.938, colliding 0.973, balanced 0.955.  Floors leave margin for the smaller
+# Measured for the shipped model (format 2, 62 -> 64 -> 64 -> 1) on its 300k-sample holdout of
+# unseen scenes: non-colliding 0.934, colliding 0.989, balanced 0.962 at 0.5; precision 0.809 at
+# the planner's 0.8 (0.43-0.56 for the format-1 model).  Floors leave margin for the smaller
 # holdout here (about 400 positives).
 FLOOR_BALANCED = 0.88
 FLOOR_POS = 0.82
-FLOOR_NEG = 0.92
+FLOOR_NEG = 0.95
+FLOOR_PRECISION_08 = 0.7
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +45,7 @@ def test_holdout_accuracy_above_floor(model, holdout):
     assert acc["pos"] >= FLOOR_POS, acc
     assert acc["neg"] >= FLOOR_NEG, acc
     assert acc["balanced"] >= FLOOR_BALANCED, acc
+    assert learned.accuracy(model.predict(holdout.X, 0.8), holdout.y)["precision"] >= FLOOR_PRECISION_08
 
 
 def test_dataset_labels_are_the_scene_check():
@@ -122,6 +125,34 @@ def test_learned_sampling_filters_false_positives(model):
                                           g.T_mouth_food[None])[0]
     finally:
         scene.close()
+
+
+def test_train_and_evaluate_commands_end_to_end(tmp_path, capsys):
+    from bite_transfer_planner.cli.common import standalone
+    from bite_transfer_planner.cli.constraints import ConstraintsVerb
+
+    out = tmp_path / "m.pt"
+    assert standalone(ConstraintsVerb(), ["train", "--samples", "3000", "--goals-per-scene", "300", "--epochs", "2",
+                                          "--hidden", "16", "--out", str(out)], "constraints") == 0
+    text = capsys.readouterr().out
+    assert "50 % drawn near feasible goals" in text and "threshold  precision" in text
+    m = learned.load(out)
+    assert m.meta["n_train"] == 3000 and m.meta["data"]["boundary_fraction"] == 0.5
+    assert standalone(ConstraintsVerb(), ["evaluate", "--model", str(out), "--samples", "1000",
+                                          "--goals-per-scene", "500", "--scenes", "2"], "constraints") == 0
+    assert "learned check:" in capsys.readouterr().out
+    assert standalone(ConstraintsVerb(), ["train", "--samples", "300", "--holdout", "1.5", "--out", str(out)],
+                      "constraints") == 2
+
+
+def test_boundary_samples_sit_near_the_constraint_boundary():
+    plain = learned.make_dataset(4096, seed=11, goals_per_scene=512)
+    near = learned.make_dataset(4096, seed=11, goals_per_scene=512, boundary_fraction=0.5)
+    assert near.meta["boundary_fraction"] == 0.5
+    # half of each scene's samples are perturbed feasible draws: many more positives
+    assert near.positive_fraction > 5 * plain.positive_fraction
+    with pytest.raises(ValueError, match="boundary_fraction"):
+        learned.make_dataset(100, boundary_fraction=1.0)
 
 
 def test_tiny_training_lowers_loss(tmp_path):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import os
 import signal
 import sys
 import time
@@ -63,6 +64,7 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
 
 
 _PLANNER = None
+WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def _init_worker() -> None:
@@ -103,7 +105,18 @@ def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = Tru
                     interrupted = True
         else:
             ctx = mp.get_context("spawn")
-            pool = ctx.Pool(min(workers, len(jobs)), initializer=_init_worker)
+            # One BLAS/OpenMP thread per worker: the workers fill the cores, and idle BLAS threads
+            # spinning beside another worker made the learned sampler's small matmuls 8x slower.
+            saved = {k: os.environ.get(k) for k in WORKER_THREADS}
+            os.environ.update(WORKER_THREADS)
+            try:
+                pool = ctx.Pool(min(workers, len(jobs)), initializer=_init_worker)
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
             try:
                 for rec in pool.imap_unordered(_worker, [(fn, job) for job in jobs], chunksize=1):
                     records.append(rec)

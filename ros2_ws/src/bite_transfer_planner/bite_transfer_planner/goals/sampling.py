@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from bite_transfer_core.geometry.mouth import MouthModel
-from bite_transfer_core.transforms import axis_angle_to_matrix, validate_transforms
+from bite_transfer_core.transforms import validate_transforms
 
 from bite_transfer_planner.constraints import combine_bodies, projection_check
 
@@ -81,24 +81,30 @@ class GoalDistribution:
         about -z_mouth, roll about the fork axis uniform in [-pi, pi) (or within +-roll_limit of
         the reference's nearest roll: see the class)."""
         u = rng.random((n, 3))
-        cos_t = 1.0 - u[:, 0] * (1.0 - math.cos(self.cap_half_angle))  # uniform area on the cap
-        theta = np.arccos(np.clip(cos_t, -1.0, 1.0))
+        cos_t = np.clip(1.0 - u[:, 0] * (1.0 - math.cos(self.cap_half_angle)), -1.0, 1.0)  # uniform area
+        sin_t = np.sqrt(1.0 - cos_t * cos_t)   # theta in [0, pi]: sin >= 0
         phi = 2.0 * math.pi * u[:, 1]
         psi = -math.pi + 2.0 * math.pi * u[:, 2]
-        # R = R_tilt(theta about (sin phi, -cos phi, 0)) @ R_base @ Rz(psi), R_base = diag(1,-1,-1)
-        axis = np.column_stack([np.sin(phi), -np.cos(phi), np.zeros(n)])
-        r_tilt = axis_angle_to_matrix(axis, theta)
+        # R = R_tilt(theta about (sin phi, -cos phi, 0)) @ R_base @ Rz(psi), R_base = diag(1,-1,-1),
+        # in closed form (Rodrigues for an axis in the xy plane): the columns T0, T1, T2 of R_tilt
+        ax, ay = np.sin(phi), -np.cos(phi)
+        one_c = 1.0 - cos_t
+        t0 = np.stack([cos_t + ax * ax * one_c, ax * ay * one_c, -ay * sin_t], axis=1)
+        t1 = np.stack([ax * ay * one_c, cos_t + ay * ay * one_c, ax * sin_t], axis=1)
+        t2 = np.stack([ay * sin_t, -ax * sin_t, cos_t], axis=1)
         if self.reference is not None and self.roll_limit < math.pi:
             # the roll psi0 that brings R(psi) nearest the reference: max trace(ref^T R_tilt R_base Rz(psi))
-            m = np.einsum("ji,njk->nik", self.reference, r_tilt) * np.array([1.0, -1.0, -1.0])  # @ R_base
-            psi0 = np.arctan2(m[:, 0, 1] - m[:, 1, 0], m[:, 0, 0] + m[:, 1, 1])
+            ref = self.reference
+            m00, m10 = t0 @ ref[:, 0], t0 @ ref[:, 1]       # (ref^T R_tilt)[i, 0]
+            m01, m11 = -(t1 @ ref[:, 0]), -(t1 @ ref[:, 1])  # (ref^T R_tilt R_base)[i, 1]
+            psi0 = np.arctan2(m01 - m10, m00 + m11)
             psi = psi0 + self.roll_limit * (2.0 * u[:, 2] - 1.0)
-        c, s = np.cos(psi), np.sin(psi)
-        r_roll = np.zeros((n, 3, 3))
-        r_roll[:, 0, 0], r_roll[:, 0, 1] = c, -s
-        r_roll[:, 1, 0], r_roll[:, 1, 1] = -s, -c
-        r_roll[:, 2, 2] = -1.0
-        return r_tilt @ r_roll
+        c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+        out = np.empty((n, 3, 3))
+        out[:, :, 0] = c * t0 - s * t1      # R_tilt @ [[c, -s, 0], [-s, -c, 0], [0, 0, -1]]
+        out[:, :, 1] = -s * t0 - c * t1
+        out[:, :, 2] = -t2
+        return out
 
     def sample_offsets(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """(n, 3) food-centre positions [m] in the mouth frame, uniform in the box."""
