@@ -36,6 +36,7 @@ from bite_transfer_control.feeding import Canceled, Food, ForceMonitor, PartFail
 WAIT_STEP = 0.02  # [s] how often a wait looks at the cancel flag
 MAX_HOLD = 60.0   # [s] the follower's longest hold at the goal (ExecuteBite hold_duration)
 HOLD_MARGIN = 2.0  # [s] the hold outlasts the bite's wait by this (the coordinator ends it first)
+BACK_OUT_SETTLE = 0.2  # [s] a refused back-out waits this long for a fresh /ee_pose, then goes base-fixed
 
 
 def status_name(interface, value: int) -> str:
@@ -316,4 +317,19 @@ class GraphParts:
         path = back_out_path(matrix_of(fork.pose), poses, T_plan, matrix_of(now.pose) if tracked else T_plan)
         out = BitePlan(header=plan.header, method="back_out", fork_poses=[pose_msg(t) for t in path])
         self.cancel_requested = False  # (a cancel's back-out must not cancel itself)
-        self._follow(out, mouth, not tracked, "/execute_bite (trajectory_follower, back-out)")
+        try:
+            self._follow(out, mouth, not tracked, "/execute_bite (trajectory_follower, back-out)")
+        except PartFailed as exc:
+            if exc.status != "INVALID":
+                raise
+            # The follower found the path's start off the fork (seen once: 39 mm, 30 ms after the
+            # hold at the goal ended; the mouth estimate, with the food hiding the lips, or the fork
+            # still moving).  Leaving the fork in the mouth is the worst outcome: back out
+            # base-fixed from a fresh reading of where the fork is.
+            time.sleep(BACK_OUT_SETTLE)
+            fork = self.latest("/ee_pose", BACK_OUT_SETTLE)
+            if fork is None:
+                raise
+            path = back_out_path(matrix_of(fork.pose), poses, T_plan, T_plan)
+            out = BitePlan(header=plan.header, method="back_out", fork_poses=[pose_msg(t) for t in path])
+            self._follow(out, mouth, True, "/execute_bite (trajectory_follower, back-out in base)")
