@@ -70,4 +70,4 @@ def test_summary_pairs_the_costs():
     assert s["projection"]["comfort_mean"] == pytest.approx(0.1)  # trial 1 is not paired
     assert s["learned"]["comfort_mean"] == pytest.approx(0.3)
     assert s["learned"]["n_success"] == 1 and s["projection"]["n_success"] == 2
-    assert np.isnan(np.nan) and s["learned"]["sampling_ms_median"] is None
+    assert s["learned"]["sampling_ms_median"] is None and s["learned"]["survivors"]["n"] == 0
