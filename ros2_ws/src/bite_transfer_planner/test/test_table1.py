@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 from bite_transfer_planner.cli.common import standalone
 from bite_transfer_planner.cli.constraints import ConstraintsVerb
