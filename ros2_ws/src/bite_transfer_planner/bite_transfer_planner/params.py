@@ -103,6 +103,9 @@ class PlannerParams:
     rrt_goal_attempts: int = 40    # iterations spent on one goal tree before it counts as unreachable
     link_check_step: float = 0.1    # [rad] joint interpolation step of the link (C1) check
     shortcut_iterations: int = 12   # shortcut smoothing attempts per path
+    # [1/rad] our departure for a calmer arm (0 = the paper): the weighted methods' edge cost g adds
+    # this times the joint travel sum |dq| of the edge (costs.model.CostModel.edge)
+    joint_travel_weight: float = 0.0
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
     max_linear_speed: float = 0.10  # [m/s] trajectory timing: fork_tip speed bound
     max_angular_speed: float = 0.5  # [rad/s] trajectory timing: fork_tip rotation speed bound
@@ -131,7 +134,8 @@ class PlannerParams:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
                      "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
-                     "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance"]:
+                     "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance",
+                     "joint_travel_weight"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -99,6 +99,8 @@ planner:
     shortcut_iterations: 12
     # smooth the cheapest this many paths (the rest are alternatives); in [0, 10000]
     smooth_best: 3
+    # a calmer arm (0 = the paper): the weighted methods' edge cost adds this times the edge's joint travel sum |dq| [1/rad]; in [0, 100]
+    joint_travel_weight: 0.0
     # trajectory timing: fork_tip speed bound [m/s]; in (0, inf)
     max_linear_speed: 0.1
     # trajectory timing: fork_tip rotation speed bound [rad/s]; in (0, inf)

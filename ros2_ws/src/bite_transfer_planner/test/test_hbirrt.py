@@ -71,6 +71,21 @@ def test_cost_models_follow_the_equations():
         CostModel.for_method("ce", p, Weights(1.0, -1.0, 1.0))
 
 
+def test_joint_travel_weight_adds_to_the_weighted_methods_edges():
+    t_a, t_b = np.eye(4), np.eye(4)
+    t_b[:3, 3] = (0.02, 0.0, 0.0)
+    q_a, q_b = np.zeros(7), np.array([0.1, -0.2, 0.0, 0.0, 0.05, 0.0, 0.0])
+    calm = PlannerParams(joint_travel_weight=0.5)
+    for method in ("ce", "efficiency"):
+        plain = CostModel.for_method(method, PlannerParams()).edge(None, t_a, q_a, t_b, q_b)
+        weighted = CostModel.for_method(method, calm).edge(None, t_a, q_a, t_b, q_b)
+        assert weighted - plain == pytest.approx(0.5 * 0.35)
+    dist = CostModel.for_method("distance", calm)  # the baseline keeps Eq. 5
+    assert dist.joint_weight == 0 and dist.edge(None, t_a, q_a, t_b, q_b) == pytest.approx(0.02)
+    with pytest.raises(ValueError, match="joint_travel_weight"):
+        PlannerParams(joint_travel_weight=-1.0)
+
+
 def test_fixed_pose_costs_more_than_ce_under_the_ce_cost(planner):
     """The paper's baseline comparison on the vertical and yaw presets (mean over 3 seeds)."""
     for preset in ("vertical", "yaw"):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 from bite_transfer_core.metric import pose_distance
 
 COMFORT_METHODS = ("comfort", "ce")
@@ -64,6 +65,7 @@ class CostModel:
     beta_c: float
     gamma_c: float
     rotation_weight: float
+    joint_weight: float = 0.0   # [1/rad] params.joint_travel_weight for the weighted methods
 
     @classmethod
     def for_method(cls, method: str, params, weights: Weights | None = None) -> CostModel:
@@ -72,7 +74,8 @@ class CostModel:
                    be if method in EFFICIENCY_METHODS else 0.0,
                    bc if method in COMFORT_METHODS else 0.0,
                    gc if method in COMFORT_METHODS else 0.0,
-                   params.rotation_weight)
+                   params.rotation_weight,
+                   params.joint_travel_weight if method in COMFORT_METHODS + EFFICIENCY_METHODS else 0.0)
 
     @property
     def uses_edge_comfort(self) -> bool:
@@ -86,8 +89,12 @@ class CostModel:
         return float(pose_distance(t_a, t_b, self.rotation_weight))
 
     def edge(self, comfort, t_a, q_a, t_b, q_b) -> float:
-        """Eq. 5 / Eq. 14: d (1 + gamma_C J_C at the edge midpoint)."""
+        """Eq. 5 / Eq. 14: d (1 + gamma_C J_C at the edge midpoint); with ``joint_weight`` (our
+        departure, off by default) plus joint_weight * sum |q_b - q_a|."""
         d = self.distance(t_a, t_b)
+        extra = 0.0
+        if self.joint_weight > 0 and q_a is not None and q_b is not None:
+            extra = self.joint_weight * float(np.abs(np.asarray(q_b, float) - np.asarray(q_a, float)).sum())
         if not self.uses_edge_comfort or comfort is None or d == 0.0:
-            return d
-        return d * (1.0 + self.gamma_c * comfort.evaluator.edge_cost(t_a, q_a, t_b, q_b))
+            return d + extra
+        return d * (1.0 + self.gamma_c * comfort.evaluator.edge_cost(t_a, q_a, t_b, q_b)) + extra
