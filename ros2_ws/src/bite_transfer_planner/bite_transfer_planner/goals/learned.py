@@ -15,15 +15,18 @@ that predicts the label from
 
 standardised with means/stds stored with the weights.  P (format 2, our addition) is a function
 of M, p_f and p_G, but one the network would otherwise have to learn: where the food's extreme
-points and the fork end up relative to the elliptical tube, which is what C0-C2 test.  It raised
-the precision of the accepted goals from 0.43-0.60 to (see README).  Inference runs in numpy with
-the scene's part of the first layer computed once per scene (:meth:`ConstraintModel.scene_logits`),
-so a candidate costs one 42-input layer and one hidden layer.  The labels are imbalanced (~1-5 %
-positives), so the BCE loss weights the positive class by n_neg / n_pos (the paper's
-"label shift" weighting).  The learned sampler may accept infeasible goals; as in the paper,
-an extra exact check of the cluster centres removes them (the pipeline passes
-``make_learned_check(...)`` to ``representatives.find_goals``, which applies the ground-truth
-label to the centres, then the fcl/IK check).
+points and the fork end up relative to the elliptical tube, which is what C0-C2 test.  With half
+of the training samples drawn near feasible goals (``make_dataset(boundary_fraction=0.5)``) it
+raised the precision of the accepted goals on the evaluate trials from 54 % to 81 %
+(docs/results/table1.md).  Inference runs in numpy with the scene's part of the first layer
+computed once per scene and P folded into it (:meth:`ConstraintModel.scene_logits`), so a
+candidate costs a 12-input layer (the pose's entries) and one hidden layer.  The labels are
+imbalanced (~1-5 % positives in D_g), so the BCE loss weights the positive class by n_neg / n_pos
+of the training set (the paper's "label shift" weighting).  The learned sampler may accept
+infeasible goals; as in the paper, an extra check of the cluster representatives removes them
+(the pipeline passes ``make_learned_check(...)`` to ``representatives.find_goals``, which applies
+the ground-truth label to them, falling back on other members of a cluster whose representative
+fails (``learned_recheck``), then the fcl/IK check).
 
 Units: m, rad, s.  Command line (cli/constraints.py)::
 
