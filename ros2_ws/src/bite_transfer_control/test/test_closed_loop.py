@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bite_transfer_control.admittance import AdmittanceFilter, AdmittanceParams
-from bite_transfer_control.fake_arm import FakeArm, MouthWall
-from bite_transfer_control.follower import TrajectoryFollower
+from bite_transfer_control.fake_arm import FakeArm, FakeArmParams, MouthWall
+from bite_transfer_control.follower import FollowerParams, TrajectoryFollower
 from bite_transfer_control.ft_compensation import calibrate
 from bite_transfer_control.watchdog import Watchdog
 from bite_transfer_core.geometry.robot import PandaFork
@@ -118,7 +118,10 @@ def test_a_mouth_pushing_back_is_yielded_to_within_the_band(robot, bite):
     wall = goal[2, 3] + 0.01  # the mouth closes 1 cm before the fork reaches its goal
     done, max_force, stopped, final, cmd = execute(robot, scene, plan, wall_depth=wall, t_max=12.0)
     assert not done and not stopped  # it waits at the lips, the watchdog has no reason to act
-    assert max_force < 0.25 + 0.15  # the band plus noise and one tick of motion
+    # the band, one tick of motion at the follower's top speed into the wall's stiffness (0.15 N), and
+    # the sensor's noise (3 sigma per axis): the filter sees the contact one reading late
+    one_tick = MouthWall(scene.T_base_mouth).stiffness * FollowerParams().max_linear_speed * DT
+    assert max_force < 0.25 + one_tick + 3 * FakeArmParams().force_noise
     assert final[2, 3] > wall - 0.002  # no deeper than the force allows
     assert cmd.distance_to_goal == pytest.approx(0.01, abs=0.003)
 
