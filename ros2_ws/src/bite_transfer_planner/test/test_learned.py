@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 from bite_transfer_planner.goals import learned
+from bite_transfer_planner.goals import learned_training as training
 from bite_transfer_planner.goals.representatives import find_goals
 from bite_transfer_planner.goals.sampling import GoalDistribution, sample_feasible_goals
 from bite_transfer_planner.params import PlannerParams
@@ -26,7 +27,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def holdout():
-    return learned.make_dataset(20_480, seed=2024, goals_per_scene=512)
+    return training.make_dataset(20_480, seed=2024, goals_per_scene=512)
 
 
 def test_shipped_model_loads_small(model):
@@ -40,20 +41,20 @@ def test_shipped_model_loads_small(model):
 
 def test_holdout_accuracy_above_floor(model, holdout):
     assert 0.005 < holdout.positive_fraction < 0.2  # the label shift the weighting handles
-    acc = learned.accuracy(model.predict(holdout.X), holdout.y)
+    acc = training.accuracy(model.predict(holdout.X), holdout.y)
     assert acc["n_pos"] > 100
     assert acc["pos"] >= FLOOR_POS, acc
     assert acc["neg"] >= FLOOR_NEG, acc
     assert acc["balanced"] >= FLOOR_BALANCED, acc
-    assert learned.accuracy(model.predict(holdout.X, 0.8), holdout.y)["precision"] >= FLOOR_PRECISION_08
+    assert training.accuracy(model.predict(holdout.X, 0.8), holdout.y)["precision"] >= FLOOR_PRECISION_08
 
 
 def test_dataset_labels_are_the_scene_check():
-    data = learned.make_dataset(300, seed=7, goals_per_scene=300)
+    data = training.make_dataset(300, seed=7, goals_per_scene=300)
     assert data.X.shape == (300, learned.N_FEATURES) and data.y.dtype == bool
     # rebuild the one scene and its goals from the same seed: features and labels match
     rng = np.random.default_rng(np.random.SeedSequence(7).spawn(1)[0])
-    scene = learned.random_scene(rng)
+    scene = training.random_scene(rng)
     goals = GoalDistribution.from_params(scene.params, scene.food.extents).sample(300, rng, scene.T_fork_food)
     np.testing.assert_allclose(data.X, learned.features(
         learned.scene_features(scene.mouth, scene.food, scene.T_fork_food), goals,
@@ -146,19 +147,19 @@ def test_train_and_evaluate_commands_end_to_end(tmp_path, capsys):
 
 
 def test_boundary_samples_sit_near_the_constraint_boundary():
-    plain = learned.make_dataset(4096, seed=11, goals_per_scene=512)
-    near = learned.make_dataset(4096, seed=11, goals_per_scene=512, boundary_fraction=0.5)
+    plain = training.make_dataset(4096, seed=11, goals_per_scene=512)
+    near = training.make_dataset(4096, seed=11, goals_per_scene=512, boundary_fraction=0.5)
     assert near.meta["boundary_fraction"] == 0.5
     # half of each scene's samples are perturbed feasible draws: many more positives
     assert near.positive_fraction > 5 * plain.positive_fraction
     with pytest.raises(ValueError, match="boundary_fraction"):
-        learned.make_dataset(100, boundary_fraction=1.0)
+        training.make_dataset(100, boundary_fraction=1.0)
 
 
 def test_tiny_training_lowers_loss(tmp_path):
-    data = learned.make_dataset(800, seed=3, goals_per_scene=100)
+    data = training.make_dataset(800, seed=3, goals_per_scene=100)
     assert data.y.any() and not data.y.all()
-    m, hist = learned.train(data, epochs=1, batch_size=32, hidden=16, lr=3e-3)
+    m, hist = training.train(data, epochs=1, batch_size=32, hidden=16, lr=3e-3)
     assert len(hist) == 2
     assert hist[-1]["train_loss"] < hist[0]["train_loss"]
     path = learned.save(m, tmp_path / "tiny.pt")
@@ -182,9 +183,9 @@ def test_bad_inputs_raise(model):
     with pytest.raises(ValueError, match="not bound"):
         learned.LearnedCheck(model=model)(scene.mouth, None, None, np.eye(4)[None])
     with pytest.raises(ValueError, match="n"):
-        learned.make_dataset(0)
-    data = learned.make_dataset(64, seed=1, goals_per_scene=64)
+        training.make_dataset(0)
+    data = training.make_dataset(64, seed=1, goals_per_scene=64)
     with pytest.raises(ValueError, match="data.y"):
-        learned.train(learned.Dataset(data.X, data.y[:10], data.groups), epochs=1)
+        training.train(training.Dataset(data.X, data.y[:10], data.groups), epochs=1)
     with pytest.raises(ValueError, match="data.X"):
-        learned.train(learned.Dataset(data.X[:, :5], data.y, data.groups), epochs=1)
+        training.train(training.Dataset(data.X[:, :5], data.y, data.groups), epochs=1)

@@ -68,19 +68,20 @@ def train(args) -> int:
     import torch
 
     from bite_transfer_planner.goals import learned
+    from bite_transfer_planner.goals import learned_training as training
 
     torch.set_num_threads(args.threads)
     t0 = time.perf_counter()
     if not 0.0 < args.holdout < 1.0:
         raise ValueError(f"holdout: must be in (0, 1), got {args.holdout}")
-    train_set = learned.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True,
+    train_set = training.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True,
                                      boundary_fraction=args.boundary_fraction)
-    hold = learned.make_dataset(max(1, int(args.holdout * args.samples)), args.seed + 1, args.goals_per_scene)
+    hold = training.make_dataset(max(1, int(args.holdout * args.samples)), args.seed + 1, args.goals_per_scene)
     t_data = time.perf_counter() - t0
     print(f"data: {len(train_set)} samples from {train_set.meta['n_scenes']} scenes in {t_data:.1f} s, "
           f"{100 * train_set.positive_fraction:.2f} % constraint-satisfying ({100 * args.boundary_fraction:.0f} % "
           f"drawn near feasible goals); holdout {len(hold)} D_g draws, {100 * hold.positive_fraction:.2f} %")
-    model, hist = learned.train(train_set, hold, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+    model, hist = training.train(train_set, hold, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                                 hidden=args.hidden, seed=args.seed, progress=False, log=print)
     model.meta["data_seconds"] = t_data
     out = learned.save(model, args.out or learned.DEFAULT_MODEL_PATH)
@@ -91,7 +92,7 @@ def train(args) -> int:
     prob = model.predict_proba(hold.X)
     print("  threshold  precision  recall (feasible)  acc infeasible")
     for th in (0.5, 0.8, 0.9, 0.95, 0.98):
-        a = learned.accuracy(prob > th, hold.y)
+        a = training.accuracy(prob > th, hold.y)
         print(f"  {th:9.2f}  {a['precision']:9.3f}  {a['pos']:17.3f}  {a['neg']:14.3f}")
     return 0
 
@@ -103,24 +104,25 @@ def evaluate(args) -> int:
     import torch
 
     from bite_transfer_planner.goals import learned
+    from bite_transfer_planner.goals import learned_training as training
     from bite_transfer_planner.goals.sampling import sample_feasible_goals
 
     torch.set_num_threads(args.threads)
     model = learned.load(args.model)
     print(f"model: {args.model or learned.DEFAULT_MODEL_PATH} (hidden {model.meta.get('hidden')}, "
           f"trained on {model.meta.get('n_train')} samples)")
-    hold = learned.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True)
+    hold = training.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True)
     prob = model.predict_proba(hold.X)
     print(f"holdout: {len(hold)} samples from {hold.meta['n_scenes']} unseen scenes (seed {args.seed}), "
           f"{100 * hold.positive_fraction:.2f} % constraint-satisfying")
     print("  threshold  acc non-colliding  acc colliding  balanced  precision")
     for th in sorted({args.threshold, 0.5, 0.8, 0.9, 0.95}):
-        a = learned.accuracy(prob > th, hold.y)
+        a = training.accuracy(prob > th, hold.y)
         print(f"  {th:9.2f}  {a['pos']:17.3f}  {a['neg']:13.3f}  {a['balanced']:8.3f}  {a['precision']:9.3f}")
     rng = np.random.default_rng(args.seed + 1)
     t_proj, t_learn, quality, n_proj = [], [], [], []
     for _ in range(args.scenes):
-        scene = learned.random_scene(rng)
+        scene = training.random_scene(rng)
         check = learned.make_learned_check(scene, args.threshold, model=model)
         r0 = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, scene.params,
                                    np.random.default_rng(int(rng.integers(2**31))), check=scene.goal_batch_check)

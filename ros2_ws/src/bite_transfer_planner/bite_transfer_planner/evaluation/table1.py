@@ -46,7 +46,8 @@ def compare_trial(planner, trial: Trial, sampler: str, params=None, n_label: int
                   n_exact: int = N_EXACT) -> dict:
     """One (trial, sampler) record of Table I (see the module docstring); None where it failed."""
     from bite_transfer_planner.costs.model import Weights
-    from bite_transfer_planner.goals.learned import accuracy, make_learned_check
+    from bite_transfer_planner.goals.learned import make_learned_check
+    from bite_transfer_planner.goals.learned_training import accuracy
     from bite_transfer_planner.goals.representatives import goal_distribution
     from bite_transfer_planner.params import PlannerParams
 
