@@ -25,7 +25,7 @@ NORMALISATION = (
     "normalised mean +- std (std with ddof=0). Raw means are over each regime's successful plans.")
 
 
-def _stats(values, spread: bool = False) -> dict:
+def describe(values, spread: bool = False) -> dict:
     """mean, std, n of the values that are not None; with ``spread`` also median and max."""
     v = np.asarray([x for x in values if x is not None], float)
     if v.size == 0:
@@ -70,10 +70,10 @@ def summarise(records: list[dict], names: list[str], n_trials: int) -> dict:
             "n_success": len(ok), "n_run": len(mine),
             "success_rate": len(ok) / len(mine) if mine else None,
             "statuses": statuses,
-            "normalised": {m: _stats([norm[t][n].get(m) for t in norm]) for m in METRICS},
-            "raw": {m: _stats([r.get(m) for r in ok]) for m in METRICS},
-            "motion": {m: _stats([r.get(m) for r in ok], spread=True) for m in MOTION_METRICS},
-            "plan_time": _stats([r["plan_time"] for r in mine]),
+            "normalised": {m: describe([norm[t][n].get(m) for t in norm]) for m in METRICS},
+            "raw": {m: describe([r.get(m) for r in ok]) for m in METRICS},
+            "motion": {m: describe([r.get(m) for r in ok], spread=True) for m in MOTION_METRICS},
+            "plan_time": describe([r["plan_time"] for r in mine]),
         }
     return summary
 

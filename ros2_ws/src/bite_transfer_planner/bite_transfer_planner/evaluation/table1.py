@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from bite_transfer_planner.evaluation.runner import run_jobs
+from bite_transfer_planner.evaluation.stats import describe
 from bite_transfer_planner.evaluation.trials import TABLE_II, Trial, build_trial_scene
 
 SAMPLERS = ("projection", "learned")
@@ -95,13 +96,6 @@ def compare_trial(planner, trial: Trial, sampler: str, params=None, n_label: int
     return rec
 
 
-def _stats(values) -> dict:
-    v = np.array([x for x in values if x is not None], float)
-    if not v.size:
-        return {"n": 0, "mean": None, "std": None, "median": None}
-    return {"n": int(v.size), "mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v))}
-
-
 FIELDS = ("sampling_ms", "survivors", "comfort", "efficiency", "label_balanced", "label_pos", "label_neg",
           "precision", "exact_precision", "n_candidates")
 
@@ -115,9 +109,9 @@ def summarise(records: list[dict]) -> dict:
     for s in SAMPLERS:
         mine = [r for r in records if r["sampler"] == s]
         paired = [r for r in mine if r["trial"] in both]
-        st = {f: _stats(r[f] for r in mine) for f in FIELDS}
-        st["comfort"] = _stats(r["comfort"] for r in paired)
-        st["efficiency"] = _stats(r["efficiency"] for r in paired)
+        st = {f: describe([r[f] for r in mine], spread=True) for f in FIELDS}
+        st["comfort"] = describe([r["comfort"] for r in paired], spread=True)
+        st["efficiency"] = describe([r["efficiency"] for r in paired], spread=True)
         st["n_trials"] = len(mine)
         st["n_success"] = len(ok[s])
         # the table1.json contract: medians of time and survivors, means of the raw costs
