@@ -340,8 +340,8 @@ def test_play_republishes_bytes_with_timing_and_deadline(bags, graph):
     food, s2 = graph.collect(FoodGeometry, "/sim/food_geometry", latched)
     try:
         t0 = time.monotonic()
-        with process([CLI, "bag", "play", str(paths["plain"]), "--topics", "/sim/mouth_state", "/sim/food_geometry"],
-                     env=ENV) as player:
+        with process([CLI, "bag", "play", str(paths["plain"]), "--topics", "/sim/mouth_state", "/sim/food_geometry",
+                      "--delay", "0.5"], env=ENV) as player:
             offered = []
             while not offered and player.poll() is None and time.monotonic() - t0 < 20:
                 offered = [i.qos_profile for i in graph.node.get_publishers_info_by_topic("/sim/mouth_state")]
@@ -432,6 +432,8 @@ def test_bad_input_exits_2_naming_the_problem(bags, tmp_path):
         (["play", bag, "--rate", "0"], "--rate"),
         (["play", bag, "--rate", "nan"], "--rate"),
         (["play", bag, "--rate", "101"], "--rate"),
+        (["play", bag, "--delay", "-1"], "--delay"),
+        (["play", bag, "--delay", "61"], "--delay"),
         (["record", "-o", str(tmp_path / "r1"), "/a", "--max-rate", "/a=abc"], "--max-rate"),
         (["record", "-o", str(tmp_path / "r2"), "/a", "--max-rate", "/a=0"], "--max-rate"),
         (["record", "-o", str(tmp_path / "r3"), "/a", "--max-rate", "/b=5"], "/b"),

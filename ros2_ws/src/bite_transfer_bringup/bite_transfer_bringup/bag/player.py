@@ -6,7 +6,9 @@ fast as recorded.  Each topic is offered the QoS its recorded publishers offered
 (:func:`~.bagfile.playback_qos`: reliability, durability, depth, and the deadline when one was
 offered, so that a subscriber requesting a deadline still matches).  Before the first message
 :meth:`Player.play` waits until every publisher has a subscriber, at most
-``discovery_timeout`` [s], so that discovery completes.
+``discovery_timeout`` [s], so that discovery completes, then ``delay`` [s] more
+(``ros2 bag play --delay``): a publisher sees its subscriber before that subscriber has matched
+the publisher, and a best-effort subscriber drops what arrives in between.
 
     player = Player(node, "bag_dir", rate=2.0, topics=["/sim/mouth_state"])
     counts = player.play()    # blocks; player.stop() from another thread (or a signal) ends it
@@ -41,6 +43,7 @@ from bite_transfer_bringup.bag.bagfile import (
 from bite_transfer_bringup.bag.recorder import message_class, rclpy_qos
 
 ACK_TIMEOUT = 1.0  # [s] how long :meth:`Player.close` waits for reliable subscribers to acknowledge
+MAX_DELAY = 60.0   # [s] the longest pause before playing
 
 
 class Player:
@@ -48,12 +51,14 @@ class Player:
 
     ``rate``: the speed factor, in (0, 100]; ``loop``: start over at the end until stopped;
     ``start_offset`` [s]: skip the bag's first seconds; ``discovery_timeout`` [s]: the longest
-    wait for subscribers before the first message.  BagError for a bad bag, an unknown topic, a
-    bad rate or offset.  The publishers are created here (discovery starts at once); ``node``
-    needs no spinning to publish."""
+    wait for subscribers before the first message; ``delay`` [s]: a pause after that wait, in
+    [0, MAX_DELAY] (each loop, as ``ros2 bag play --delay``).  BagError for a bad bag, an
+    unknown topic, a bad rate, offset or delay.  The publishers are created here (discovery
+    starts at once); ``node`` needs no spinning to publish."""
 
     def __init__(self, node: Node, bag_dir: str | os.PathLike, rate: float = 1.0, topics: Sequence[str] | None = None,
-                 loop: bool = False, start_offset: float = 0.0, discovery_timeout: float = 2.0, clock: float = 0.0):
+                 loop: bool = False, start_offset: float = 0.0, discovery_timeout: float = 2.0, clock: float = 0.0,
+                 delay: float = 0.0):
         self.node = node
         self.bag_dir = bag_dir
         self.info = open_bag(bag_dir)
@@ -64,6 +69,9 @@ class Player:
             raise BagError(f"--start-offset {self.start_offset:g} s is past the bag's end "
                            f"({self.info.duration_s:.3f} s)")
         self.discovery_timeout = float(discovery_timeout)
+        self.delay = check_seconds(delay, "--delay") or 0.0
+        if self.delay > MAX_DELAY:
+            raise BagError(f"--delay: at most {MAX_DELAY:g} s, got {self.delay:g}")
         chosen = self.info.topics if topics is None else [self.info.topic(topic_name(t)) for t in topics]
         self.topics = [t.name for t in chosen]
         self.qos = {t.name: playback_qos(t.offered_qos) for t in chosen}
@@ -127,6 +135,8 @@ class Player:
         self.waiting = False
         origin_ns = self.info.start_ns + int(self.start_offset * 1e9)
         while not self._stop.is_set():
+            if self.delay and self._stop.wait(self.delay):
+                break
             messages = read_messages(self.bag_dir, self.topics, self.start_offset, decode=False)
             first = next(messages, None)  # the bag is opened before the clock starts
             t0 = time.monotonic()

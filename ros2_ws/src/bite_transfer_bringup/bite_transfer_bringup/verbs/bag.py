@@ -2,7 +2,7 @@
 
     bite-transfer bag record -o DIR [TOPIC ...] [--all] [--duration S] [--max-rate TOPIC=HZ ...]
                              [--compress zstd] [--wait S]
-    bite-transfer bag play DIR [--rate R] [--topics T ...] [--loop] [--start-offset S] [--clock HZ]
+    bite-transfer bag play DIR [--rate R] [--topics T ...] [--loop] [--start-offset S] [--delay S] [--clock HZ]
     bite-transfer bag info DIR
 
 Progress goes to stderr once a second; SIGINT/SIGTERM (or ``--duration``) end a recording
@@ -171,7 +171,7 @@ def play(args: argparse.Namespace) -> int:
     done = threading.Event()
     try:
         player = Player(node, args.bag, rate=rate, topics=args.topics, loop=args.loop, start_offset=offset,
-                        clock=args.clock)
+                        clock=args.clock, delay=args.delay)
 
         def report():
             t0 = time.monotonic()
@@ -232,6 +232,8 @@ class BagVerb:
         pl.add_argument("--topics", nargs="+", metavar="T", help="play only these topics")
         pl.add_argument("-l", "--loop", action="store_true", help="start over at the end until interrupted")
         pl.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
+        pl.add_argument("-d", "--delay", type=float, default=0.0, metavar="S",
+                        help="wait S seconds after discovery before playing, each loop (default 0; at most 60)")
         pl.add_argument("--clock", type=float, default=0.0, metavar="HZ", help="also publish /clock on the bag's "
                         "timeline at HZ (for nodes with use_sim_time, as `ros2 bag play --clock`)")
         inf = sub.add_parser("info", help="topics, types, counts and duration of a bag")
