@@ -372,7 +372,7 @@ def test_player_api_rate_2_halves_the_duration(bags, graph):
                                                                          reliability=ReliabilityPolicy.BEST_EFFORT))
     node = rclpy.create_node("bag_test_player", context=graph.context)
     try:
-        player = Player(node, paths["plain"], rate=2.0, topics=["/sim/mouth_state"])
+        player = Player(node, paths["plain"], rate=2.0, topics=["/sim/mouth_state"], delay=0.5)
         assert player.qos["/sim/mouth_state"].deadline_ns == 100_000_000
         counts = player.play()
         player.close()
