@@ -132,7 +132,7 @@ class FoodFit:
 
 
 # ----------------------------------------------------------------------------- input checks
-def _check_points(points, field: str = "points", min_points: int = MIN_POINTS) -> np.ndarray:
+def check_points(points, field: str = "points", min_points: int = MIN_POINTS) -> np.ndarray:
     try:
         p = np.asarray(points, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -169,7 +169,7 @@ def _open3d_box(obb) -> tuple:
 
 def oriented_box(points) -> OrientedBox:
     """Minimal oriented bounding box (open3d) of points (N, 3) [m], axes ordered z >= x >= y."""
-    p = _check_points(points)
+    p = check_points(points)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
     r, ext, centre = _open3d_box(cloud.get_minimal_oriented_bounding_box(robust=True))
     if r is None:  # open3d's minimal box is now and then degenerate (zero extents, "Invalid oriented
@@ -357,7 +357,7 @@ def _solve(sdf, bounds, shrink, pts, r0, x0, max_nfev):
     return res
 
 
-def _missing_fraction(mesh: trimesh.Trimesh, tree: cKDTree, views: np.ndarray) -> float:
+def missing_fraction(mesh: trimesh.Trimesh, tree: cKDTree, views: np.ndarray) -> float:
     """Share of the posed model's surface that faces a camera, is not self-occluded, and has
     no data point within MISSING_DISTANCE (see module docstring)."""
     n = int(np.clip(mesh.area / 2e-6, 500, 3000))  # ~1 sample per 2 mm^2
@@ -409,7 +409,7 @@ def _evaluate(food_type, res, r0, centre, tree, views) -> tuple[PrimitiveFit, fl
     missing = None
     if views is not None:
         posed = trimesh.Trimesh(model.vertices @ t_food[:3, :3].T + t_food[:3, 3], model.faces, process=False)
-        missing = _missing_fraction(posed, tree, views)
+        missing = missing_fraction(posed, tree, views)
     score = rms + (MISSING_WEIGHT * missing if missing is not None else 0.0)
     return PrimitiveFit(food_type, prim, size, t_food, rms, missing, score), model.volume
 
@@ -441,13 +441,13 @@ def fit_food(points, view_points=None, food_types=FOOD_TYPES, density: float = 1
     Raises ValueError naming the field for bad input, and "fit: ..." when no primitive gives a
     physical size.
     """
-    p = _check_points(points)
+    p = check_points(points)
     span = _diameter(p)
     if span > MAX_CLOUD_SPAN:
         raise ValueError(f"points: cloud is {span:.3f} m across, more than {MAX_CLOUD_SPAN} m (not one food item)")
     views = None
     if view_points is not None:
-        views = _check_points(view_points, "view_points", 1)
+        views = check_points(view_points, "view_points", 1)
     types = (food_types,) if isinstance(food_types, str) else tuple(food_types)
     if not types:
         raise ValueError("food_types: at least one food type is needed")

@@ -25,7 +25,7 @@ import numpy as np
 from bite_transfer_core.transforms import axis_angle_to_matrix, validate_transforms
 from threadpoolctl import threadpool_limits
 
-from bite_transfer_perception import food_fit
+from bite_transfer_perception import food_cut_fit, food_fit
 from bite_transfer_perception.food_segmentation import (
     HsvRange,
     SegmentationWindow,
@@ -107,7 +107,7 @@ class Outcome:
 
     status: PerceiveStatus
     message: str
-    fit: food_fit.FoodFit | None = None
+    fit: food_fit.FoodFit | food_cut_fit.CutFit | None = None
     points: int = 0
     views: int = 0
 
@@ -128,11 +128,14 @@ def view_poses(T_base_fork, n: int, span: float) -> np.ndarray:
 
 
 class FoodPerception:
-    """The views of one request and their fusion (see the module docstring)."""
+    """The views of one request and their fusion (see the module docstring).  ``prior``: (FoodModel,
+    T_fork_food (4, 4)) of the food perceived before (a bite since then cut it): the prior cut by a
+    plane (:mod:`food_cut_fit`) competes with the fresh fit."""
 
-    def __init__(self, config: PerceptionConfig):
+    def __init__(self, config: PerceptionConfig, prior: tuple | None = None):
         self.config = config
         self.views: list[View] = []
+        self.prior = prior
 
     def window(self, K, T_base_fork) -> SegmentationWindow:
         """Where the food can be in the image: around the fork tips' pixel and depth."""
@@ -191,15 +194,25 @@ class FoodPerception:
             return Outcome(PerceiveStatus.NO_FOOD_DETECTED, f"{n} food points after cleaning (need {c.min_points}): "
                            "too little of the food is in view", points=n, views=len(self.views))
         colour = self.colour_vote()
+        views = np.array([v.camera for v in with_food])
         try:
-            fit = food_fit.fit_food(fused.points, view_points=np.array([v.camera for v in with_food]),
-                                    density=c.density)
+            fit = food_fit.fit_food(fused.points, view_points=views, density=c.density)
         except ValueError as exc:
             return Outcome(PerceiveStatus.FAILED, f"no food model fits the {n} points: {exc}", points=n,
                            views=len(self.views))
+        try:
+            cut = None if self.prior is None else food_cut_fit.fit_cut(fused.points, *self.prior, view_points=views,
+                                                                          density=c.density)
+        except ValueError:  # a prior that cannot be cut (not watertight): the fresh fit alone
+            cut = None
+        how = ""
+        if food_cut_fit.prefer_cut(cut, min(fit.scores.values())):
+            how = (f", the last food {'cut by a plane (a bite)' if cut.cut else 'whole'} (score "
+                   f"{cut.score * 1e3:.2f} mm against a fresh fit's {min(fit.scores.values()) * 1e3:.2f} mm)")
+            fit = cut
         ext = ", ".join(f"{1e3 * e:.1f}" for e in fit.extents)
         agree = "" if fit.food_type == colour else f" (its colour says {colour})"
-        msg = (f"{fit.food_type}{agree}: extents ({ext}) mm, {fit.volume * 1e6:.2f} cm^3, fit RMS "
+        msg = (f"{fit.food_type}{agree}{how}: extents ({ext}) mm, {fit.volume * 1e6:.2f} cm^3, fit RMS "
                f"{fit.rms * 1e3:.2f} mm, {n} points from {len(with_food)}/{len(self.views)} views "
                f"({', '.join(str(len(v.points)) for v in self.views)} points each)")
         return Outcome(PerceiveStatus.SUCCESS, msg, fit, n, len(self.views))

@@ -48,6 +48,9 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              range=Range(0.01, 0.2)),
     ParamDef("min_points", "int", 150, "fewer food points after cleaning: NO_FOOD_DETECTED", range=Range(50, 100000)),
     ParamDef("voxel", "float", 0.0008, "grid of the fused cloud (0: none)", "m", range=Range(0.0, 0.005)),
+    ParamDef("cut_prior", "bool", True, "after a bite the food left is the last one perceived cut by a plane: "
+             "fit that too and keep it unless a fresh fit explains the cloud better (food_cut_fit); false: a "
+             "fresh fit every time"),
     ParamDef("food_density", "float", 1000.0, "the food's density (mass = density x volume)", "kg/m^3",
              range=Range(100.0, 3000.0)),
 ))
@@ -66,6 +69,7 @@ class Settings:
     passive_window: float
     frame_timeout: float
     pose_tolerance: float
+    cut_prior: bool
 
 
 def build(values: dict) -> tuple[PerceptionConfig, Settings]:

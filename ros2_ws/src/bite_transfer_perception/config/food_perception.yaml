@@ -38,5 +38,7 @@ food_perception:
     min_points: 150
     # grid of the fused cloud (0: none) [m]; in [0, 0.005]
     voxel: 0.0008
+    # after a bite the food left is the last one perceived cut by a plane: fit that too and keep it unless a fresh fit explains the cloud better (food_cut_fit); false: a fresh fit every time
+    cut_prior: true
     # the food's density (mass = density x volume) [kg/m^3]; in [100, 3000]
     food_density: 1000.0

@@ -63,6 +63,7 @@ class FoodPerceptionNode(Node):
         super().__init__(fp.NODE_NAME, **kwargs)
         values = ros_params.declare(self, fp.SCHEMA)
         self.config, self.settings = fp.build(values)
+        self._prior = None  # (FoodModel, T_fork_food) of the last food perceived: a bite cuts it
         self.add_on_set_parameters_callback(ros_params.on_set_callback(self, fp.SCHEMA, fp.build))
         self.add_post_set_parameters_callback(lambda _p: self._reload())
         sensors = ReentrantCallbackGroup()
@@ -133,7 +134,7 @@ class FoodPerceptionNode(Node):
         end = time.monotonic() + s.frame_timeout  # (a node just started may not have heard /ee_pose yet)
         while self._pose_age() > POSE_TIMEOUT and time.monotonic() < end:
             time.sleep(0.02)
-        perception = FoodPerception(config)
+        perception = FoodPerception(config, self._prior if s.cut_prior else None)
         if s.active:
             self._active_views(perception, n)
         else:
@@ -141,6 +142,7 @@ class FoodPerceptionNode(Node):
         outcome = perception.result()
         if outcome.status != PerceiveStatus.SUCCESS:
             raise PerceptionError(outcome.status, outcome.message)
+        self._prior = (outcome.fit.model, outcome.fit.T_fork_food)  # what the next bite cuts
         return outcome.fit, outcome.message
 
     def _view(self, perception: FoodPerception, after: float, timeout: float):
