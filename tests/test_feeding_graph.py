@@ -62,7 +62,8 @@ def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
     assert set(STAGES) <= seen, f"stages not reported: {set(STAGES) - seen}"
     for b in s["bites"]:
         assert b["plan"]["waypoints"] >= 2 and b["planning_time"] > 0.0
-        assert b["volume_after"] < b["volume_before"]
+        if b["outcome"] == "bitten":  # (an attempt the person did not bite leaves the food as it was)
+            assert b["volume_after"] < b["volume_before"]
         assert all(v >= 0.0 for v in b["durations"].values())
     names = set(os.listdir(out))
     assert {"summary.json", "force.png", "bite_1.png", "bite_2.png"} <= names

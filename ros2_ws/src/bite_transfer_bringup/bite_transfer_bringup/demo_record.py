@@ -17,7 +17,7 @@ import time
 import numpy as np
 from bite_transfer_core.ros.cdr import decode_stamped6
 from bite_transfer_core.ros.polling import PolledSubscription
-from bite_transfer_core.ros.qos import LATCHED, best_effort
+from bite_transfer_core.ros.qos import IMAGES, LATCHED, best_effort
 from bite_transfer_msgs.msg import BiteEvent, FoodGeometry, MouthState
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
@@ -49,10 +49,12 @@ class DemoWatcher:
         self.mouths: list[tuple[float, MouthState]] = []
         self.stages: list[tuple[float, str, int, str]] = []  # (time, stage, bite index, detail)
         self._pose = PolledSubscription(n, PoseStamped, "/ee_pose", best_effort(200))
-        # the newest camera frame and info (320x240 at 5 Hz: a callback per frame is cheap)
+        # the newest camera frame and info (320x240 at 5 Hz: a callback per frame is cheap), reliable as
+        # the camera offers them (core ros/qos.IMAGES): best effort lost every frame for 3 s at a time
+        # under the demo's load, and the demo then wrote no overlay frame
         self._frame: dict = {}
-        n.create_subscription(Image, "/camera/color/image_raw", self._keep("image"), best_effort(1))
-        n.create_subscription(CameraInfo, "/camera/camera_info", self._keep("info"), best_effort(1))
+        n.create_subscription(Image, "/camera/color/image_raw", self._keep("image"), IMAGES)
+        n.create_subscription(CameraInfo, "/camera/camera_info", self._keep("info"), IMAGES)
         self._force = PolledSubscription(n, WrenchStamped, "/ft_sensor/compensated", best_effort(1000), raw=True)
         for topic, typ, log, qos in (("/sim/food_geometry", FoodGeometry, self.true_food, LATCHED),
                                      ("/sim/bite", BiteEvent, self.bites, QoSProfile(depth=10)),
