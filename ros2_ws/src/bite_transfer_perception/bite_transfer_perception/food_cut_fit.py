@@ -50,7 +50,8 @@ MIN_CUT_POINTS = 20    # fewer points on a cut face: its normal is not a candida
 N_DIRECTIONS = 96      # candidate normals of the cut plane
 KEEP_QUANTILE = 0.995  # the plane keeps this share of the data ...
 CUT_MARGIN = 0.0005    # [m] ... plus this; a prior reaching past the plane by less is not cut
-TIE = 5e-5             # [m] scores this close to the best are ties (the larger volume wins)
+TIE = 2e-4             # [m] scores this close to the best are ties (the larger volume wins); at 5e-5 the
+                       # demo's rests came out 15-22 % small (surface the fork hides counts as missing)
 MIN_CUT_SHARE = 0.02   # a cut taking less of the prior's volume is none (noise shaves slivers)
 MIN_REST = 1e-9        # [m^3] a rest smaller than this is no food (the cloud says otherwise: no candidate)
 PRIOR_MARGIN = 0.0005  # [m] the cut prior is kept unless a fresh fit scores better by more than this
