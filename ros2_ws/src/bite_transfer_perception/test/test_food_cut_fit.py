@@ -1,7 +1,7 @@
 """The food left after a bite: the prior cut by a plane (food_cut_fit) against fresh fits.
 
 Scans are synthetic (open3d ray casting from four views about the fork, 0.5 mm depth noise, the
-tines removed: test_food_fit's helpers); the bites are the sim person's cut
+tines removed: synthetic_scans); the bites are the sim person's cut
 (bite_transfer_core.geometry.cut.bite) at slanted face planes.
 """
 
@@ -15,7 +15,7 @@ from bite_transfer_core.geometry.cut import bite
 from bite_transfer_core.transforms import axis_angle_to_matrix
 from bite_transfer_perception.food_cut_fit import CutFit, fit_cut, prefer_cut, signed_distance
 from bite_transfer_perception.food_fit import fit_food
-from test_food_fit import VIEWS4, posed_food, scan
+from bite_transfer_perception.synthetic_scans import VIEWS4, posed_food, scan
 
 
 def bitten(model, t_fork_food, tilt_deg: float, depth: float):
