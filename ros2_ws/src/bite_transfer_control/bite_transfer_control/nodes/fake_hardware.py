@@ -25,7 +25,7 @@ from bite_transfer_core.geometry.foods import FOOD_TYPES, make_food
 from bite_transfer_core.parameters import check
 from bite_transfer_core.ros import parameters as ros_params
 from bite_transfer_core.ros.cdr import decode_stamped6
-from bite_transfer_core.ros.main import events_executor, run_node
+from bite_transfer_core.ros.main import run_node
 from bite_transfer_core.ros.qos import command
 from bite_transfer_core.transforms import pose_to_matrix
 from bite_transfer_msgs.srv import SetFood, SetPerson
@@ -185,7 +185,12 @@ class FakeHardware(Node):
 
 
 def main(args=None) -> None:
-    run_node(FakeHardware, fp.NODE_NAME, fp.config_yaml, args, make_executor=events_executor)
+    # rclpy's SingleThreadedExecutor, not the EventsExecutor of the control nodes: with the EventsExecutor
+    # spinning, the physics thread's publish of /ft_sensor/raw stalled for over 100 ms inside rclpy
+    # (faulthandler dumps; not steal time, not the shared-memory transport) in each of three demo runs,
+    # a fourth had a 0.33 s F/T gap (watchdog FT_STALE); on this executor: no stall dump, no FT_STALE
+    # in three runs (2026-12-17, 2 cores).
+    run_node(FakeHardware, fp.NODE_NAME, fp.config_yaml, args)
 
 
 if __name__ == "__main__":
