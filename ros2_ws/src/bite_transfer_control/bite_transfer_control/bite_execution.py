@@ -12,8 +12,20 @@ a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fo
   watchdog died), ends the bite ABORTED_WATCHDOG;
 * the mouth: reported not detected (at once), silent for longer than ``mouth_timeout``, or
   jumping more than ``max_mouth_jump`` between two messages (a head jerk; tracking cannot be
-  trusted) -> MOUTH_LOST;
+  trusted) -> MOUTH_LOST; except in the final approach of a path to the mouth (its last waypoint
+  nearer the mouth than its first): once the fork has come within ``blind_distance`` of the goal,
+  the food and the fork in front of the mouth hide it from the camera (paper Appendix C: the
+  external camera), so a mouth not detected or silent no longer ends the bite: the fork goes on to
+  the goal relative to the last mouth seen (a jump still ends it), and :attr:`mouth_watched` turns
+  false (the node then tells the watchdog that the mouth is not required, as in the hold).  On the
+  way out (a path away from the mouth, the retreat) the same holds throughout: the fork starts in
+  the mouth, hidden behind the food, and moving away is what a lost mouth calls for;
 * the compensated force: above ``max_force``, or none for ``force_timeout`` -> ABORTED_FORCE;
+* no progress for ``stall_timeout`` while following or backing out (the reference along the path
+  stands still and the fork gets no ``STALL_DISTANCE`` nearer the goal: the arm is held back, or
+  does not follow its commands) -> STALLED; the hold at the goal is meant to stand still.  At the
+  end of a path to the mouth, a fork held back with at least ``contact_force`` for ``settle_time``
+  without progress (the lips against the food) has arrived: the hold (or the end) follows;
 * a cancel request -> CANCELED.
 
 Every end is a zero twist on that same tick ("stop the arm at once").  At the goal, with a
@@ -47,6 +59,7 @@ class Outcome(IntEnum):
     MOUTH_LOST = 3
     CANCELED = 4
     INVALID = 5
+    STALLED = 6
 
     def __str__(self) -> str:
         return self.name
@@ -64,6 +77,9 @@ class ExecutionLimits:
     start_angle_tolerance: float = 0.3  # [rad]
     retract_speed: float = 0.05       # [m/s]
     max_mouth_jump: float = 0.02      # [m] the mouth moving this much between two of its messages: MOUTH_LOST
+    stall_timeout: float = 10.0       # [s] no progress this long (following or backing out): STALLED
+    blind_distance: float = 0.03      # [m] the final approach to the mouth: the fork this near the goal
+    contact_force: float = 0.25       # [N] held back at the end of the path with this force: arrived (at the lips)
 
     def __post_init__(self):
         for name, v in self.__dict__.items():
@@ -86,6 +102,7 @@ class Tick:
 
 ZERO = np.zeros(6)
 MAX_HOLD = 60.0  # [s] the longest hold at the goal (a bite's wait)
+STALL_DISTANCE = 0.001  # [m] the fork this much nearer the goal than it has been is progress
 
 
 def pose_matrices(poses) -> np.ndarray:
@@ -141,6 +158,18 @@ class BiteExecution:
         self._retract_from: np.ndarray | None = None  # the fork in the mouth frame when the retreat began
         self.final_distance = math.nan
         self.outcome: Outcome | None = None
+        self._stall = (-1.0, math.inf, 0.0)  # (reference time, nearest distance to the goal, seconds without progress)
+        ends = np.asarray(T_mouth_fork, dtype=float)[[0, -1], :3, 3] if len(T_mouth_fork) else np.zeros((2, 3))
+        self.to_mouth = not self.base_frame and float(np.linalg.norm(ends[1])) < float(np.linalg.norm(ends[0]))
+        self.approach = False  # the final approach: within blind_distance of the goal on a path to the mouth
+        self.arrival = ""      # how the path ended, in words ("at the goal (1.2 mm)", "held back ... at the lips")
+
+    @property
+    def mouth_watched(self) -> bool:
+        '''Whether a lost mouth ends the bite now (and the watchdog should watch it): not for a path in
+        base, not in the final approach (the food hides the mouth), not in the hold, and not on the way
+        out (a path away from the mouth, the retreat: moving away is what a lost mouth calls for).'''
+        return not self.base_frame and self.to_mouth and not self.approach and self.phase == "follow"
 
     def _end(self, outcome: Outcome, message: str, distance: float = math.nan) -> Tick:
         self.outcome, self.phase = outcome, "done"
@@ -185,28 +214,70 @@ class BiteExecution:
         elif not mouth_jump <= lim.max_mouth_jump:
             lost = (f"the mouth jumped {mouth_jump * 1e3:.0f} mm between two messages (limit "
                     f"{lim.max_mouth_jump * 1e3:.0f} mm): not tracked")
-        if lost and self.phase != "hold":
+        jumped = bool(lost) and not math.isinf(mouth_lost_for) and mouth_lost_for <= lim.mouth_timeout
+        if lost and self.phase != "hold" and (jumped or self.mouth_watched):
             return self._end(Outcome.MOUTH_LOST, lost)
+        phase = self.phase
+        out = self._advance(T_base_fork, T_base_mouth, dt, bool(lost))
+        if phase == "follow" and self.to_mouth and out.distance_to_goal <= lim.blind_distance:
+            self.approach = True
+        if out.outcome is not None or out.phase == "hold":
+            return out
+        return self._watch_progress(out, phase, dt, force, T_base_fork, T_base_mouth)
+
+    def _watch_progress(self, out: Tick, phase: str, dt: float, force: float, T_base_fork, T_base_mouth) -> Tick:
+        """STALLED after ``stall_timeout`` without progress: the reference along the path moving on,
+        or the fork ``STALL_DISTANCE`` nearer the goal than it has been in this phase.  At the end of
+        a path to the mouth, held back in contact for ``settle_time`` without progress: arrived."""
+        s = self.follower.s if phase == "follow" else 0.0
+        last_s, nearest, idle = self._stall
+        if out.phase != phase:  # a new phase (the retreat after the path): its own distances
+            last_s, nearest = -1.0, math.inf
+        if s > last_s or out.distance_to_goal < nearest - STALL_DISTANCE:
+            self._stall = (s, min(nearest, out.distance_to_goal), 0.0)
+            return out
+        idle += dt
+        self._stall = (s, nearest, idle)
+        lim = self.limits
+        if (out.phase == "follow" and self.to_mouth and self.follower.s >= self.follower.duration
+                and force >= lim.contact_force and idle >= self.params.settle_time):
+            return self._arrive(out.distance_to_goal, T_base_fork, T_base_mouth, dt,
+                                f"held back {out.distance_to_goal * 1e3:.0f} mm short of the goal in contact "
+                                f"({force:.2f} N): at the lips")
+        if idle < lim.stall_timeout:
+            return out
+        what = "following the path" if out.phase == "follow" else "backing out"
+        return self._end(Outcome.STALLED, f"no progress for {idle:.1f} s {what} (limit {lim.stall_timeout:g} s): "
+                                          f"{out.distance_to_goal * 1e3:.0f} mm from the goal, the arm held back "
+                                          "or not following", out.distance_to_goal)
+
+    def _advance(self, T_base_fork, T_base_mouth, dt: float, lost: bool) -> Tick:
         if self.phase == "follow":
             cmd = self.follower.step(T_base_fork, T_base_mouth, dt)
             if not cmd.done:
                 return Tick(cmd.twist, None, "", cmd.progress, cmd.distance_to_goal, "follow")
-            self.final_distance = cmd.distance_to_goal
-            if self.hold_duration > 0:
-                self.phase = "hold"
-                return Tick(ZERO.copy(), None, "", 1.0, cmd.distance_to_goal, "hold")
-            if self.retract_distance <= 0:
-                return self._end(Outcome.SUCCEEDED, f"at the goal ({cmd.distance_to_goal * 1e3:.1f} mm)")
-            self.phase = "retract"
+            return self._arrive(cmd.distance_to_goal, T_base_fork, T_base_mouth, dt,
+                                f"at the goal ({cmd.distance_to_goal * 1e3:.1f} mm)")
         if self.phase == "hold":
-            return self._hold(T_base_fork, T_base_mouth, dt, still=bool(lost))
+            return self._hold(T_base_fork, T_base_mouth, dt, still=lost)
+        return self._retract(T_base_fork, T_base_mouth, dt)
+
+    def _arrive(self, distance: float, T_base_fork, T_base_mouth, dt: float, how: str) -> Tick:
+        """The end of the path (``how``: in words): the hold, the retreat or the end."""
+        self.final_distance, self.arrival = distance, how
+        if self.hold_duration > 0:
+            self.phase = "hold"
+            return Tick(ZERO.copy(), None, "", 1.0, distance, "hold")
+        if self.retract_distance <= 0:
+            return self._end(Outcome.SUCCEEDED, how)
+        self.phase = "retract"
         return self._retract(T_base_fork, T_base_mouth, dt)
 
     def _hold(self, T_base_fork, T_base_mouth, dt: float, still: bool) -> Tick:
         """At the goal: the last waypoint kept relative to the mouth (still in base when it is not tracked)."""
         self._held += dt
         if self._held >= self.hold_duration:
-            done = f"at the goal ({self.final_distance * 1e3:.1f} mm), held {self.hold_duration:g} s"
+            done = f"{self.arrival}, held {self.hold_duration:g} s"
             if self.retract_distance <= 0:
                 return self._end(Outcome.SUCCEEDED, done)
             self.phase = "retract"
@@ -226,10 +297,8 @@ class BiteExecution:
         err = T_base_mouth[:3, :3] @ (goal[:3, 3] - t_mouth_fork[:3, 3])
         gap = float(np.linalg.norm(err))
         if gap <= self.params.goal_tolerance:
-            return self._end(Outcome.SUCCEEDED, f"at the goal ({self.final_distance * 1e3:.1f} mm), then backed "
-                                                f"out {self.retract_distance * 1e3:.0f} mm" if
-                             math.isfinite(self.final_distance) else
-                             f"backed out {self.retract_distance * 1e3:.0f} mm")
+            return self._end(Outcome.SUCCEEDED, f"{self.arrival}, then backed out {self.retract_distance * 1e3:.0f} mm"
+                             if self.arrival else f"backed out {self.retract_distance * 1e3:.0f} mm")
         v = self.params.kp_linear * err + T_base_mouth[:3, 2] * self.limits.retract_speed * min(1.0, gap / 0.01)
         speed = float(np.linalg.norm(v))
         cap = min(self.limits.retract_speed, self.params.max_linear_speed * 2, gap / dt)

@@ -54,6 +54,15 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              "not detected ends it at once)", "s", range=Range(0.0, 5.0, "(]")),
     ParamDef("max_mouth_jump", "float", 0.02, "the mouth moving this far between two messages ends the bite "
              "MOUTH_LOST", "m", range=Range(0.0, 0.5, "(]")),
+    ParamDef("stall_timeout", "float", 10.0, "no progress this long while following or backing out (the reference "
+             "stands still and the fork comes no 1 mm nearer the goal) ends the bite STALLED", "s",
+             range=Range(0.0, 120.0, "(]")),
+    ParamDef("blind_distance", "float", 0.03, "the final approach of a path to the mouth: from this near the goal a "
+             "mouth not detected or silent (the food hides it) no longer ends the bite; the fork goes on relative to "
+             "the last mouth seen and the watchdog is told the mouth is not required", "m",
+             range=Range(0.0, 0.1, "(]")),
+    ParamDef("contact_force", "float", 0.25, "at the end of a path to the mouth, a fork held back with this force "
+             "for settle_time without progress has arrived (at the lips)", "N", range=Range(0.0, 10.0, "(]")),
     ParamDef("start_tolerance", "float", 0.03, "the plan's first pose at most this far from the fork", "m",
              range=Range(0.0, 0.5, "(]")),
     ParamDef("start_angle_tolerance", "float", 0.3, "... and at most this angle from it", "rad",

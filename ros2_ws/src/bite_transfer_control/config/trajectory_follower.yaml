@@ -42,6 +42,12 @@ trajectory_follower:
     mouth_timeout: 0.3
     # the mouth moving this far between two messages ends the bite MOUTH_LOST [m]; in (0, 0.5]
     max_mouth_jump: 0.02
+    # no progress this long while following or backing out (the reference stands still and the fork comes no 1 mm nearer the goal) ends the bite STALLED [s]; in (0, 120]
+    stall_timeout: 10.0
+    # the final approach of a path to the mouth: from this near the goal a mouth not detected or silent (the food hides it) no longer ends the bite; the fork goes on relative to the last mouth seen and the watchdog is told the mouth is not required [m]; in (0, 0.1]
+    blind_distance: 0.03
+    # at the end of a path to the mouth, a fork held back with this force for settle_time without progress has arrived (at the lips) [N]; in (0, 10]
+    contact_force: 0.25
     # the plan's first pose at most this far from the fork [m]; in (0, 0.5]
     start_tolerance: 0.03
     # ... and at most this angle from it [rad]; in (0, 3.2]

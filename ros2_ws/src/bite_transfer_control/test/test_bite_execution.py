@@ -200,3 +200,114 @@ def test_a_bad_hold_is_refused():
             BiteExecution(t_mf, FollowerParams(), ExecutionLimits(), hold_duration=bad)
     with pytest.raises(ValueError, match="hold_duration"):
         BiteExecution(t_mf, FollowerParams(), ExecutionLimits(), base_frame=True, hold_duration=1.0)
+
+
+def _executed(**kw):
+    plan = straight_plan()
+    return plan, BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits(),
+                               **kw)
+
+
+def _distance_to_goal(plan, fork) -> float:
+    return float(np.linalg.norm(fork[:3, 3] - plan[-1][:3, 3]))
+
+
+def test_in_the_final_approach_a_lost_mouth_does_not_end_the_bite():
+    """Within blind_distance (3 cm) of the goal on a path to the mouth, the food hides the mouth:
+    "not detected" and silence let the fork go on to the goal relative to the last mouth seen;
+    the watchdog is told the mouth is not required (mouth_watched false)."""
+    plan, execution = _executed()
+    assert execution.to_mouth and execution.mouth_watched
+    watched, lost_at = [], []
+
+    def lost(k):
+        watched.append(execution.mouth_watched)
+        if execution.approach and not lost_at:
+            lost_at.append(k)
+        return math.inf if lost_at else 0.0
+    fork, ticks = run(execution, plan[0].copy(), mouth_lost_for=lost)
+    assert ticks[-1].outcome == Outcome.SUCCEEDED, ticks[-1].message
+    assert _distance_to_goal(plan, fork) < 0.003
+    assert lost_at and watched[lost_at[0]] is False and watched[0] is True
+    assert execution.mouth_watched is False  # done
+
+
+def test_before_the_final_approach_a_lost_mouth_ends_the_bite():
+    plan, execution = _executed()
+    lost = lambda k: math.inf if execution.follower.s > 0.2 else 0.0  # noqa: E731  (1 cm along: 6 cm from the goal)
+    fork, ticks = run(execution, plan[0].copy(), mouth_lost_for=lost)
+    assert ticks[-1].outcome == Outcome.MOUTH_LOST and "not detected" in ticks[-1].message
+    assert _distance_to_goal(plan, fork) > 0.05 and not execution.approach
+
+
+def test_in_the_final_approach_a_mouth_jump_still_ends_the_bite():
+    plan, execution = _executed()
+    _, ticks = run(execution, plan[0].copy(), mouth_jump=lambda k: 0.05 if execution.approach else 0.0)
+    assert ticks[-1].outcome == Outcome.MOUTH_LOST and "jumped" in ticks[-1].message
+
+
+def test_on_the_way_out_a_lost_mouth_does_not_end_it_but_a_jump_does():
+    """A path away from the mouth (the back-out) starts with the food in the mouth, hiding it: the
+    fork goes on out relative to the last mouth seen; the watchdog is not asked to watch it."""
+    plan = straight_plan()[::-1].copy()   # out of the mouth
+    execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits())
+    assert not execution.to_mouth and not execution.mouth_watched
+    fork, ticks = run(execution, plan[0].copy(), mouth_lost_for=lambda k: math.inf if k > 10 else 0.0)
+    assert ticks[-1].outcome == Outcome.SUCCEEDED and _distance_to_goal(plan, fork) < 0.003
+    execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits())
+    _, ticks = run(execution, plan[0].copy(), mouth_jump=lambda k: 0.05 if k > 10 else 0.0)
+    assert ticks[-1].outcome == Outcome.MOUTH_LOST and "jumped" in ticks[-1].message
+
+
+def _held_back(fork, twist, stop_depth):
+    """A fork that cannot pass ``stop_depth`` [m] along the mouth axis (the lips)."""
+    moved = integrate_twist(fork, twist, DT)
+    z = (invert_transform(M) @ moved)[2, 3]
+    if z < stop_depth:
+        moved[:3, 3] += M[:3, 2] * (stop_depth - z)
+    return moved
+
+
+def _run_held(execution, fork, force, steps=12000):
+    ticks = []
+    for _ in range(steps):
+        tick = execution.tick(fork, M, DT, mouth_lost_for=0.0, watchdog_fault=False, watchdog_age=0.005,
+                              force=force, force_age=0.002)
+        ticks.append(tick)
+        if tick.outcome is not None or tick.phase == "hold":
+            break
+        fork = _held_back(fork, tick.twist, 0.0)   # the goal is 1 cm deeper (z = -0.01)
+    return ticks
+
+
+def test_a_fork_held_back_at_the_lips_in_contact_arrives():
+    plan, execution = _executed(hold_duration=5.0)
+    ticks = _run_held(execution, plan[0].copy(), force=0.6)
+    assert ticks[-1].phase == "hold" and ticks[-1].outcome is None
+    assert "held back 10 mm short" in execution.arrival and "at the lips" in execution.arrival
+    assert execution.final_distance == pytest.approx(0.01, abs=0.001)
+
+
+def test_a_fork_held_back_without_contact_ends_stalled():
+    """No force at the fork and no progress: the arm does not follow; STALLED after stall_timeout."""
+    plan = straight_plan()
+    limits = ExecutionLimits(stall_timeout=2.0)
+    execution = BiteExecution(check_plan(plan, M, plan[0], limits), FollowerParams(), limits, hold_duration=5.0)
+    ticks = _run_held(execution, plan[0].copy(), force=0.05)
+    assert ticks[-1].outcome == Outcome.STALLED, ticks[-1].message
+    assert "no progress for 2.0 s following the path" in ticks[-1].message
+    assert "10 mm from the goal" in ticks[-1].message
+    assert ticks[-1].twist.tolist() == [0.0] * 6
+    stalled_at = len(ticks) * DT
+    assert 1.4 + 2.0 - 0.05 < stalled_at < 1.4 + 2.0 + 0.5   # the path (1.4 s at 5 cm/s), then 2 s without progress
+
+
+def test_a_fork_that_does_not_move_ends_stalled_while_backing_out():
+    limits = ExecutionLimits(stall_timeout=1.0)
+    execution = BiteExecution(np.zeros((0, 4, 4)), FollowerParams(), limits, retract_distance=0.05)
+    fork = straight_plan()[-1]
+    ticks = [execution.tick(fork, M, DT, mouth_lost_for=0.0, watchdog_fault=False, watchdog_age=0.005, force=0.1,
+                            force_age=0.002) for _ in range(int(1.2 / DT))]
+    ends = [t for t in ticks if t.outcome is not None]
+    assert ends and ends[0].outcome == Outcome.STALLED and "backing out" in ends[0].message
+    assert [t.outcome is not None for t in ticks].index(True) * DT == pytest.approx(1.0, abs=0.01)

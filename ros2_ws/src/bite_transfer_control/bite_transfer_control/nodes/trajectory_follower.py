@@ -204,7 +204,7 @@ class TrajectoryFollowerNode(Node):
         self._mouth_jump, self._fb_hold = 0.0, False
         self._active = (goal_handle, execution, done)
         self._last_tick = None
-        self._watching = not execution.base_frame
+        self._watching = execution.mouth_watched
         self.active_pub.publish(Bool(data=self._watching))  # the watchdog watches the mouth in a transfer
         outcome, message = await done
         result.status, result.message = int(outcome), message
@@ -225,7 +225,7 @@ class TrajectoryFollowerNode(Node):
         goal_handle, execution, done = self._active
         self._drain()
         now = time.monotonic()
-        watch = not execution.base_frame and execution.phase != "hold"  # in the hold the food hides the mouth
+        watch = execution.mouth_watched  # in the final approach and the hold the food hides the mouth
         if watch != self._watching:
             self._watching = watch
             self.active_pub.publish(Bool(data=watch))  # the watchdog watches the mouth in a transfer
