@@ -170,7 +170,30 @@ def test_invalid_goal_and_a_failing_part(feeding_graph):
             assert res.status == Feed.Result.ABORTED
             assert res.stage == "perceive" and "NO_FOOD_DETECTED" in res.message, res.message
             assert res.bites == 0 and [s for _, s in stages][-1] == "perceive"
+    # the planner cannot reach a goal (one h-BiRRT iteration): tried again with another seed, then the
+    # goal ends with the planner's status, the arm not moved
+    planner = watcher.node.create_client(SetParameters, "/planner/set_parameters")
+    assert planner.wait_for_service(timeout_sec=10.0)
+    for value in (1, graph_default("planner", "rrt_max_iterations")):
+        r = wait(planner.call_async(SetParameters.Request(parameters=[_int_parameter("rrt_max_iterations", value)])),
+                 10.0, "set")
+        assert r.results[0].successful, r.results[0].reason
+        if value == 1:
+            res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1))
+    print(res.message, [s for _, s in stages])
+    assert res.status == Feed.Result.ABORTED and res.stage == "plan", res.message
+    assert "PLANNING_FAILED" in res.message
+    assert [s for _, s in stages].count("plan") == 2 and "execute" not in [s for _, s in stages]
     assert all(graph.alive().values())
+
+
+def graph_default(node: str, name: str):
+    """A node's parameter default (its schema), as the feeding graph leaves it."""
+    from bite_transfer_core.parameters import defaults
+    from bite_transfer_planner.node_params import SCHEMA
+
+    assert node == "planner"
+    return defaults(SCHEMA)[name]
 
 
 @pytest.mark.control_graph

@@ -32,6 +32,7 @@ import numpy as np
 from bite_transfer_core.transforms import invert_transform
 
 MAX_BITES = 50  # a Feed goal's max_bites bound
+PLAN_SEED_STRIDE = 1000  # try k of a bite's plan uses seed + index + k * this (apart from the other bites' seeds)
 
 
 class FeedStatus(IntEnum):
@@ -93,6 +94,7 @@ class FeedConfig:
     calibrate: str = "once"             # "once" (the node's first goal), "every_goal", "never"
     bite_timeout: float = 10.0          # [s] no bite this long at the person: NO_BITE, back out all the same
     after_bite: float = 0.5             # [s] the fork stays this long after the bite (the person lets go)
+    plan_attempts: int = 2              # a PLANNING_FAILED is tried again with another seed, this many tries in all
 
 
 @dataclass
@@ -290,9 +292,19 @@ class FeedingLoop:
         t = self._enter(Stage.MOUTH, "a detected mouth", log.index, food.volume)
         mouth = parts.mouth()
         log.food, log.mouth = food.msg, mouth
-        self._enter(Stage.PLAN, f"method {method}, seed {c.seed + log.index}", log.index, food.volume)
         t_plan = time.monotonic()
-        plan = parts.plan(food, mouth, c.seed + log.index, method)
+        for attempt in range(c.plan_attempts):
+            # (h-BiRRT is randomised: a failed search is tried again with another seed, the next
+            # bite's seeds untouched; any other failure of the planner ends the goal at once)
+            seed = c.seed + log.index + PLAN_SEED_STRIDE * attempt
+            again = f", try {attempt + 1} of {c.plan_attempts}" if attempt else ""
+            self._enter(Stage.PLAN, f"method {method}, seed {seed}{again}", log.index, food.volume)
+            try:
+                plan = parts.plan(food, mouth, seed, method)
+                break
+            except PartFailed as exc:
+                if exc.status != "PLANNING_FAILED" or attempt + 1 == c.plan_attempts:
+                    raise
         log.planning_time = time.monotonic() - t_plan
         log.plan = plan
         log.durations[Stage.PLAN.value] = time.monotonic() - t

@@ -53,6 +53,8 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("perceive_timeout", "float", 90.0, "one /perceive_food at most this long", "s", range=_positive(600.0)),
     ParamDef("plan_timeout", "float", 30.0, "the planner's budget per bite (PlanBite timeout)", "s",
              range=_positive(300.0)),
+    ParamDef("plan_attempts", "int", 2, "tries of a bite's plan: a PLANNING_FAILED (h-BiRRT is randomised) is tried "
+             "again with another seed; any other planner failure ends the goal", range=Range(1, 10)),
     ParamDef("execute_timeout", "float", 120.0, "one /execute_bite goal at most this long", "s",
              range=_positive(600.0)),
     ParamDef("max_linear_speed", "float", 0.0, "fork speed of the transfer and back-out (0 = the follower's)",

@@ -40,6 +40,8 @@ feeding_coordinator:
     perceive_timeout: 90.0
     # the planner's budget per bite (PlanBite timeout) [s]; in (0, 300]
     plan_timeout: 30.0
+    # tries of a bite's plan: a PLANNING_FAILED (h-BiRRT is randomised) is tried again with another seed; any other planner failure ends the goal; in [1, 10]
+    plan_attempts: 2
     # one /execute_bite goal at most this long [s]; in (0, 600]
     execute_timeout: 120.0
     # fork speed of the transfer and back-out (0 = the follower's) [m/s]; in [0, 0.25]
