@@ -4,8 +4,10 @@ Mini45-like F/T sensor between the hand and the fork.
 
 * ``FakeArm.step(twist, dt)``: the commanded fork_tip twist (base frame) becomes joint
   velocities by damped least squares on the fork_tip Jacobian (``PandaFork.jacobian``),
-  scaled down to ``max_joint_speed`` and stopped at the joint limits; the joints
-  integrate.
+  scaled down to ``max_joint_speed``; a joint that would pass its limit is locked there and
+  the twist solved again with the others (the clamping of redundant-arm velocity IK: a 7-joint
+  arm with one joint at its limit still follows most twists; with the joint merely stopped, a
+  demo transfer stood 12 mm short of its goal for 10 s); the joints integrate.
 * ``FakeArm.ft_raw(external_force)``: what the sensor reads, in its own frame (axes of
   fork_tip, origin ``sensor_offset`` m behind the tips along -z): the payload's weight and
   torque (mass, centre of mass), the bias, Gaussian noise, and an external force [N, base]
@@ -28,6 +30,9 @@ from bite_transfer_core.frames import GRAVITY
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for two (3,) vectors (np.cross costs ~60 us a call; this ~2)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+LOCK_PASSES = 4  # joints locked at their limits one pass at a time (then clipped)
 
 
 @dataclass(frozen=True)
@@ -113,10 +118,18 @@ class FakeArm:
         p = self.params
         jac = self.jac = self.jacobian()
         lam2 = p.damping ** 2
-        qd = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), tw)
-        fastest = float(np.max(np.abs(qd))) if qd.size else 0.0
-        if fastest > p.max_joint_speed:
-            qd *= p.max_joint_speed / fastest
+        locked = np.zeros(7, dtype=bool)
+        for _ in range(LOCK_PASSES):
+            j = np.where(locked, 0.0, 1.0) * jac   # the locked joints' columns out
+            qd = j.T @ np.linalg.solve(j @ j.T + lam2 * np.eye(6), tw)
+            fastest = float(np.max(np.abs(qd))) if qd.size else 0.0
+            if fastest > p.max_joint_speed:
+                qd *= p.max_joint_speed / fastest
+            q_try = self.q + qd * dt
+            passing = ~locked & ((q_try < self.robot.lower) | (q_try > self.robot.upper))
+            if not passing.any():
+                break
+            locked |= passing
         q_next = np.clip(self.q + qd * dt, self.robot.lower, self.robot.upper)
         self.qd = (q_next - self.q) / dt
         self.q = q_next
