@@ -23,9 +23,10 @@ a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fo
 * the compensated force: above ``max_force``, or none for ``force_timeout`` -> ABORTED_FORCE;
 * no progress for ``stall_timeout`` while following or backing out (the reference along the path
   stands still and the fork gets no ``STALL_DISTANCE`` nearer the goal: the arm is held back, or
-  does not follow its commands) -> STALLED; the hold at the goal is meant to stand still.  At the
-  end of a path to the mouth, a fork held back with at least ``contact_force`` for ``settle_time``
-  without progress (the lips against the food) has arrived: the hold (or the end) follows;
+  does not follow its commands) -> STALLED; the hold at the goal is meant to stand still.  In the
+  final approach (or at the end) of a path to the mouth, a fork held back with at least
+  ``contact_force`` for ``settle_time`` without progress (the lips against the food) has arrived
+  where it is: the hold keeps it there relative to the mouth (not pushing on), or the end follows;
 * a cancel request -> CANCELED.
 
 Every end is a zero twist on that same tick ("stop the arm at once").  At the goal, with a
@@ -162,6 +163,7 @@ class BiteExecution:
         ends = np.asarray(T_mouth_fork, dtype=float)[[0, -1], :3, 3] if len(T_mouth_fork) else np.zeros((2, 3))
         self.to_mouth = not self.base_frame and float(np.linalg.norm(ends[1])) < float(np.linalg.norm(ends[0]))
         self.approach = False  # the final approach: within blind_distance of the goal on a path to the mouth
+        self.held_short = False  # arrived in contact short of the goal: the hold keeps the fork there
         self.arrival = ""      # how the path ended, in words ("at the goal (1.2 mm)", "held back ... at the lips")
 
     @property
@@ -239,11 +241,15 @@ class BiteExecution:
         idle += dt
         self._stall = (s, nearest, idle)
         lim = self.limits
-        if (out.phase == "follow" and self.to_mouth and self.follower.s >= self.follower.duration
+        if (out.phase == "follow" and self.to_mouth and (self.approach or self.follower.s >= self.follower.duration)
                 and force >= lim.contact_force and idle >= self.params.settle_time):
-            return self._arrive(out.distance_to_goal, T_base_fork, T_base_mouth, dt,
-                                f"held back {out.distance_to_goal * 1e3:.0f} mm short of the goal in contact "
-                                f"({force:.2f} N): at the lips")
+            # (the reference may stand a follow radius ahead, short of the path's end: the fork held back
+            # over 1 cm short; the hold then keeps the fork where it arrived, not pushing on to the goal)
+            how = (f"held back {out.distance_to_goal * 1e3:.0f} mm short of the goal in contact ({force:.2f} N): "
+                   "at the lips")
+            self.follower = TrajectoryFollower((invert_transform(T_base_mouth) @ T_base_fork)[None], self.params)
+            self.held_short = True
+            return self._arrive(out.distance_to_goal, T_base_fork, T_base_mouth, dt, how)
         if idle < lim.stall_timeout:
             return out
         what = "following the path" if out.phase == "follow" else "backing out"
@@ -285,7 +291,8 @@ class BiteExecution:
         if still:
             return Tick(ZERO.copy(), None, "", 1.0, self.final_distance, "hold")
         cmd = self.follower.step(T_base_fork, T_base_mouth, dt)  # the reference is at the end: a correction only
-        self.final_distance = cmd.distance_to_goal
+        if not self.held_short:  # (held short: the distance to the plan's goal stays the one it arrived at)
+            self.final_distance = cmd.distance_to_goal
         return Tick(cmd.twist, None, "", 1.0, cmd.distance_to_goal, "hold")
 
     def _retract(self, T_base_fork, T_base_mouth, dt: float) -> Tick:

@@ -268,24 +268,31 @@ def _held_back(fork, twist, stop_depth):
     return moved
 
 
-def _run_held(execution, fork, force, steps=12000):
+def _run_held(execution, fork, force, steps=12000, stop_depth=0.0, hold_steps=0):
+    """Tick until the goal ends or (after ``hold_steps`` more) holds; the fork held at ``stop_depth``."""
     ticks = []
     for _ in range(steps):
         tick = execution.tick(fork, M, DT, mouth_lost_for=0.0, watchdog_fault=False, watchdog_age=0.005,
                               force=force, force_age=0.002)
         ticks.append(tick)
-        if tick.outcome is not None or tick.phase == "hold":
+        if tick.outcome is not None or (tick.phase == "hold" and hold_steps <= 0):
             break
-        fork = _held_back(fork, tick.twist, 0.0)   # the goal is 1 cm deeper (z = -0.01)
-    return ticks
+        hold_steps -= tick.phase == "hold"
+        fork = _held_back(fork, tick.twist, stop_depth)   # the goal is at z = -0.01
+    return ticks, fork
 
 
-def test_a_fork_held_back_at_the_lips_in_contact_arrives():
+@pytest.mark.parametrize("stop_depth, short", [(0.0, 10), (0.008, 18)])
+def test_a_fork_held_back_at_the_lips_in_contact_arrives(stop_depth, short):
+    """10 mm short: the reference at the path's end; 18 mm: it waits a follow radius ahead. Either
+    way, in the final approach and in contact, the fork has arrived, and the hold keeps it there."""
     plan, execution = _executed(hold_duration=5.0)
-    ticks = _run_held(execution, plan[0].copy(), force=0.6)
+    ticks, fork = _run_held(execution, plan[0].copy(), force=0.6, stop_depth=stop_depth, hold_steps=500)
     assert ticks[-1].phase == "hold" and ticks[-1].outcome is None
-    assert "held back 10 mm short" in execution.arrival and "at the lips" in execution.arrival
-    assert execution.final_distance == pytest.approx(0.01, abs=0.001)
+    assert f"held back {short} mm short" in execution.arrival and "at the lips" in execution.arrival
+    assert execution.final_distance == pytest.approx(short * 1e-3, abs=0.001)
+    hold = [t for t in ticks if t.phase == "hold"]
+    assert len(hold) > 400 and max(np.linalg.norm(t.twist[:3]) for t in hold[10:]) < 1e-3  # not pushing on
 
 
 def test_a_fork_held_back_without_contact_ends_stalled():
@@ -293,7 +300,7 @@ def test_a_fork_held_back_without_contact_ends_stalled():
     plan = straight_plan()
     limits = ExecutionLimits(stall_timeout=2.0)
     execution = BiteExecution(check_plan(plan, M, plan[0], limits), FollowerParams(), limits, hold_duration=5.0)
-    ticks = _run_held(execution, plan[0].copy(), force=0.05)
+    ticks, _ = _run_held(execution, plan[0].copy(), force=0.05)
     assert ticks[-1].outcome == Outcome.STALLED, ticks[-1].message
     assert "no progress for 2.0 s following the path" in ticks[-1].message
     assert "10 mm from the goal" in ticks[-1].message
