@@ -19,6 +19,7 @@ RUN python3 -m pip install --break-system-packages --no-cache-dir \
       python-fcl==0.7.0.11 \
       manifold3d==3.5.4 \
       kmedoids==0.5.5 \
+      ompl==2.0.1 \
       open3d==0.20.0 \
       opencv-python-headless==5.1.0.95 \
       rosbags==0.11.9 \

@@ -52,6 +52,7 @@ ROSDEP_KEYS = {
     "manifold3d": "python3-manifold3d-pip",
     "mcap": "python3-mcap-pip",  # PyPI mcap (Foxglove's MCAP reader/writer)
     "mediapipe": "python3-mediapipe-pip",
+    "ompl": "python3-ompl-pip",  # PyPI ompl (OMPL 2.0 Python bindings)
     "rosbags": "python3-rosbags-pip",
     "torch": "python3-torch-pip",
     # ROS 2 packages: the key is the package name

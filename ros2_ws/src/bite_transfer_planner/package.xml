@@ -31,6 +31,7 @@
   <exec_depend>python3-fcl-pip</exec_depend>
   <exec_depend>python3-kmedoids-pip</exec_depend>
   <exec_depend>python3-torch-pip</exec_depend>
+  <exec_depend>python3-ompl-pip</exec_depend>   <!-- the benchmark's peer only (bench/peer_ompl.py) -->
 
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>python3-pytest</test_depend>

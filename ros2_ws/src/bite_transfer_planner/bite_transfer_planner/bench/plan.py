@@ -10,11 +10,18 @@ Memory: peak resident set of one ``bite-transfer plan`` process (getrusage of th
 Success: random carrot presets and sizes; a trial succeeds when a plan comes back, and every
 returned path (plan and alternatives) is re-checked with search/verify.verify_plan (python-fcl at
 every waypoint and along every edge).
+Peer (``--peer ompl``, issue 15): per preset and seed, our end-to-end plan (its time to the first
+h-BiRRT connection, and its ce total at each ``--budgets`` time budget, sampling included) next to
+OMPL on the same scene, start and checks, to our plan's goal (bench/peer_ompl.py: joint space,
+and why): RRT-Connect's time to its first solution, and an optimising planner's (``--ompl-planner``)
+ce total at the same budgets; medians, the ratio ours / peer, success rates, and how many of the
+peer's paths pass verify_plan.  One run, one machine, side by side.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import resource
 import subprocess
@@ -91,14 +98,97 @@ def bench_success(trials: int, method: str) -> None:
         print(f"  {n:4d} x {why}")
 
 
+def _median(values) -> float:
+    v = np.array([x for x in values if np.isfinite(x)])
+    return float(np.median(v)) if len(v) else math.nan
+
+
+def _pair(ours: list, peer: list, scale: float = 1.0, fmt: str = ".3f") -> str:
+    """'ours / peer (ratio)' of the medians (nan shown as '-'), with the success counts."""
+    a, b = _median(ours) * scale, _median(peer) * scale
+    show = (lambda x: "-" if not np.isfinite(x) else format(x, fmt))  # noqa: E731
+    ratio = f"{a / b:.2f}" if np.isfinite(a) and np.isfinite(b) and b > 0 else "-"
+    ok_a, ok_b = sum(np.isfinite(ours)), sum(np.isfinite(peer))
+    return f"{show(a)} / {show(b)} ({ratio}) [{ok_a}/{len(ours)} vs {ok_b}/{len(peer)}]"
+
+
+def bench_peer(seeds: int, ao: str, budgets: list[float]) -> None:
+    from bite_transfer_planner.bench.peer_ompl import JointSpaceProblem, run_peer
+    from bite_transfer_planner.costs.comfort import ComfortCache
+    from bite_transfer_planner.costs.model import CostModel
+
+    rows: dict[str, dict] = {}
+    verified = paths = 0
+    with BitePlanner() as planner:
+        planner.plan(Scene.build("carrot", "vertical"), "ce", seed=999)  # warm-up (caches)
+        jobs = [(p, s) for p in PRESETS for s in range(seeds)]
+        for preset, seed in tqdm(jobs, desc="ours and OMPL, side by side", file=sys.stderr):
+            row = rows.setdefault(preset, {"first": ([], []), "search": ([], []), **{b: ([], []) for b in budgets}})
+            scene = Scene.build("carrot", preset)
+            full = planner.plan(scene, "ce", seed=seed)
+            if full.status != Status.SUCCESS:  # no goal for the peer: both count as failures
+                for key in row:
+                    row[key][0].append(math.nan)
+                    row[key][1].append(math.nan)
+                scene.close()
+                continue
+            row["first"][0].append(full.stats["first_solution"])
+            row["search"][0].append(full.stats["first_solution_search"])
+            for b in budgets:
+                r = planner.plan(scene, "ce", seed=seed, timeout=b)
+                row[b][0].append(r.plan.total_cost if r.status == Status.SUCCESS else math.nan)
+            cost = CostModel.for_method("ce", scene.params)
+            comfort = ComfortCache(scene)
+            try:
+                goal = full.goalset.goals[full.plan.goal_index]
+                problem = JointSpaceProblem(scene, cost, comfort, full.plan.joints[0], full.plan.joints[-1],
+                                            cost.goal_terms(goal))
+                peer = run_peer(problem, budgets, ao)
+            finally:
+                comfort.close()
+            row["first"][1].append(peer.first_solution)
+            row["search"][1].append(peer.first_solution)
+            for b in budgets:
+                row[b][1].append(peer.costs[b])
+            verified, paths = verified + peer.verified, paths + peer.paths
+            scene.close()
+    print(f"ours (h-BiRRT, ce, N=150, K=15; sampling included) vs OMPL 2.0.1 ({ao} and RRT-Connect, joint space, "
+          f"to our plan's goal), {seeds} seed(s) per carrot preset; medians 'ours / peer (ours/peer)' "
+          "[solved ours vs peer]:")
+    for preset, row in rows.items():
+        print(f"  {preset}:")
+        print(f"    first solution [ms]   {_pair(row['first'][0], row['first'][1], 1e3, '.0f')}")
+        print(f"      h-BiRRT alone [ms]  {_pair(row['search'][0], row['search'][1], 1e3, '.0f')}")
+        for b in budgets:
+            print(f"    ce total at {b:g} s      {_pair(*row[b])}")
+    every = {key: ([x for r in rows.values() for x in r[key][0]], [x for r in rows.values() for x in r[key][1]])
+             for key in ["first", "search", *budgets]}
+    print("  all presets:")
+    print(f"    first solution [ms]   {_pair(every['first'][0], every['first'][1], 1e3, '.0f')}")
+    print(f"      h-BiRRT alone [ms]  {_pair(every['search'][0], every['search'][1], 1e3, '.0f')}")
+    for b in budgets:
+        print(f"    ce total at {b:g} s      {_pair(*every[b])}")
+    print(f"  peer paths passing verify_plan (densified to 0.02 rad): {verified}/{paths}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20, help="seeds per preset for the timing (default 20)")
     ap.add_argument("--method", default="ce")
     ap.add_argument("--success", type=int, default=0, metavar="TRIALS",
                     help="instead: success rate and exact validity over this many random trials")
+    ap.add_argument("--peer", choices=("ompl",), help="instead: side by side with OMPL (see above)")
+    ap.add_argument("--ompl-planner", default="bitstar", choices=("bitstar", "rrtstar"),
+                    help="the optimising OMPL planner of --peer (default bitstar: RRT* found no path to the "
+                         "single goal within 1 s in 4 of 4 trials)")
+    ap.add_argument("--budgets", type=float, nargs="+", default=[0.25, 0.5, 1.0], metavar="S",
+                    help="time budgets of --peer [s] (default 0.25 0.5 1)")
     args = ap.parse_args(argv)
-    if args.success:
+    if args.peer:
+        if args.seeds < 1 or not all(0 < b <= 60 for b in args.budgets):
+            ap.error("--seeds must be >= 1 and every --budgets value in (0, 60] s")
+        bench_peer(args.seeds, args.ompl_planner, args.budgets)
+    elif args.success:
         bench_success(args.success, args.method)
     else:
         bench_end_to_end(args.seeds, args.method)

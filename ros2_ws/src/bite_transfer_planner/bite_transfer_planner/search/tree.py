@@ -103,6 +103,7 @@ class HBiRRT:
         self.abandoned: list[int] = []
         self.iterations = 0
         self.timed_out = False
+        self.first_connection: float | None = None  # [perf_counter s] when the first goal tree connected
         self._q_start = matrix_to_quat(self.t_start[:3, :3])
         self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
         pts = np.array([t_start[:3, 3]] + [g.T_mouth_food[:3, 3] for g in goals])
@@ -209,6 +210,8 @@ class HBiRRT:
             if b is None:
                 continue
             self.connections[k] = (a, b) if ta is self.start else (b, a)
+            if self.first_connection is None:
+                self.first_connection = time.perf_counter()
             open_goals.remove(k)
 
     # --- paths ---------------------------------------------------------------------------
