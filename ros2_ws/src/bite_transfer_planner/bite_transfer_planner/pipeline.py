@@ -202,10 +202,10 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         plans.sort(key=lambda p: p.total_cost)
         timings["planning"] = time.perf_counter() - t_plan
         stats = {"iterations": rrt.iterations, "start_nodes": rrt.start.n,
-                 # [s] from the request to the first raw path (the first goal tree connected)
-                 "first_solution": (rrt.first_connection - t0) if rrt.first_connection is not None else math.nan,
-                 "first_solution_search": ((rrt.first_connection - t_plan) if rrt.first_connection is not None
-                                           else math.nan),   # [s] ... from the h-BiRRT's start
+                 # [s] from the request to the first raw path (the first goal tree connected), and from
+                 # the h-BiRRT's start; None without one (the stats go into JSON: no NaN)
+                 "first_solution": None if rrt.first_connection is None else rrt.first_connection - t0,
+                 "first_solution_search": None if rrt.first_connection is None else rrt.first_connection - t_plan,
                  "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
                  "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
