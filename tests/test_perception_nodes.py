@@ -274,6 +274,21 @@ def test_passive_views_give_the_food_on_the_fork(probe, food_node):
 def test_a_bad_request_is_invalid(probe, food_node):
     res = perceive(probe, "/perceive_food", 13)
     assert res.status == PerceiveFood.Response.INVALID_REQUEST and "num_views: must be in [0, 12]" in res.message
+    client = probe.node.create_client(PerceiveFood, "/perceive_food")
+    try:
+        for frame, xyz, quat, words in [("base", (0.0, 0.0, 0.02), (0.0, 0.0, 0.0, 1.0), "must be 'fork_tip'"),
+                                        ("fork_tip", (0.0, 0.0, 0.02), (0.0, 0.0, 0.0, math.nan), "unit quaternion"),
+                                        ("fork_tip", (0.0, 0.0, 3.0), (0.0, 0.0, 0.0, 1.0), "at most 0.2 m")]:
+            req = PerceiveFood.Request(num_views=1)
+            req.bite_mouth.header.frame_id = frame
+            p, o = req.bite_mouth.pose.position, req.bite_mouth.pose.orientation
+            p.x, p.y, p.z = xyz
+            o.x, o.y, o.z, o.w = quat
+            res = probe.call(client, req, 30.0)
+            assert res.status == PerceiveFood.Response.INVALID_REQUEST and words in res.message, res.message
+    finally:
+        probe.node.destroy_client(client)
+    assert food_node.poll() is None
 
 
 def test_no_food_colour_is_no_food_detected(probe, hardware, tmp_path):

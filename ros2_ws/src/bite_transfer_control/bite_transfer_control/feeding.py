@@ -113,6 +113,7 @@ class BiteLog:
     mean_force: float = 0.0             # [N]
     contact_time: float = 0.0           # [s]
     durations: dict = field(default_factory=dict)  # stage value -> [s]
+    bite_mouth: object = None           # the mouth frame at the bite in fork_tip (the parts' message), or None
 
 
 @dataclass
@@ -141,7 +142,9 @@ class Parts(Protocol):
 
     def calibrate(self) -> str: ...
 
-    def perceive(self) -> Food | None: ...  # None: no food detected
+    def perceive(self, bite_mouth=None) -> Food | None: ...  # None: no food detected; bite_mouth: bite_mouth()'s
+
+    def bite_mouth(self, mouth) -> object | None: ...  # the mouth at the bite, in fork_tip (for perceive)
 
     def mouth(self) -> object: ...  # the latest detected mouth (its message)
 
@@ -276,7 +279,7 @@ class FeedingLoop:
             self._bite(log, food, method)
             result.bites += log.outcome == BiteOutcome.BITTEN
             t = self._enter(Stage.PERCEIVE, "the food left on the fork", index, result.remaining_volume)
-            food = self.parts.perceive()
+            food = self.parts.perceive(log.bite_mouth)  # (the face plane at the bite: the likely cut)
             perceive_time = time.monotonic() - t
             log.volume_after = food.volume if food is not None else 0.0
             result.remaining_volume = log.volume_after
@@ -321,6 +324,7 @@ class FeedingLoop:
             bitten = parts.wait_bite(mouth, c.bite_timeout)
             log.outcome = BiteOutcome.BITTEN if bitten else BiteOutcome.NO_BITE
             if bitten:
+                log.bite_mouth = parts.bite_mouth(mouth)
                 time.sleep(c.after_bite)
             log.durations[Stage.BITE.value] = time.monotonic() - t
             t = self._enter(Stage.BACK_OUT, "along the path reversed", log.index, food.volume)

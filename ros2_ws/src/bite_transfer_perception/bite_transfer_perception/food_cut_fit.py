@@ -21,6 +21,10 @@ corner, and in the demo the fresh fits after three bites held 40 % more food tha
   signed distance to the prior cut by the half-space n . p <= c) and the unobserved share of its
   surface; the best wins, near ties (``TIE``) going to the larger volume: cutting off a side no
   camera could see (the back) changes no score and is not done;
+* with a ``hint`` (the face plane at the bite, which the caller knows from the mouth and the fork
+  at that moment), its normal is a candidate twice: at the hinted offset and at the data's; a hint
+  candidate within ``HINT_TIE`` of the best score wins (the bite's plane is a measurement, the
+  completeness term is not: the fork hides a side of the rest from every view);
 * the rest is the exact mesh boolean (manifold3d ``trim_by_plane``), re-framed as a food of its
   own (``foods.food_from_mesh``).
 
@@ -55,6 +59,7 @@ TIE = 2e-4             # [m] scores this close to the best are ties (the larger 
 MIN_CUT_SHARE = 0.02   # a cut taking less of the prior's volume is none (noise shaves slivers)
 MIN_REST = 1e-9        # [m^3] a rest smaller than this is no food (the cloud says otherwise: no candidate)
 PRIOR_MARGIN = 0.0005  # [m] the cut prior is kept unless a fresh fit scores better by more than this
+HINT_TIE = 3e-4        # [m] a cut at the hinted plane this close to the best score wins
 N_POINTS = food_fit.N_FIT
 
 
@@ -121,11 +126,13 @@ def _candidate(model: FoodModel, t_food, plane, residual, p, views, density) -> 
                   float(model.volume), density * float(model.volume), rms, missing, score, plane is not None, 0)
 
 
-def fit_cut(points, prior: FoodModel, T_fork_prior, view_points=None, density: float = 1000.0) -> CutFit:
+def fit_cut(points, prior: FoodModel, T_fork_prior, view_points=None, density: float = 1000.0,
+            hint: tuple[np.ndarray, float] | None = None) -> CutFit:
     """The prior (a FoodModel posed at T_fork_prior (4, 4) in fork_tip), cut by the plane that best
     explains a cloud (N, 3) [m] in fork_tip, or whole when no cut explains it better; view_points
     (M, 3) [m]: the camera centres (the score's completeness term: without them no cut can be
-    told from a hidden side, and the prior stays whole).  ValueError for bad input."""
+    told from a hidden side, and the prior stays whole); hint (n (3,), c [m]): the bite's plane in
+    fork_tip, the rest on n . p <= c (see the module docstring).  ValueError for bad input."""
     p = food_fit.check_points(points)
     views = None if view_points is None else food_fit.check_points(view_points, "view_points", 1)
     if not (math.isfinite(density) and density > 0):
@@ -141,8 +148,12 @@ def fit_cut(points, prior: FoodModel, T_fork_prior, view_points=None, density: f
     if on_face.sum() >= MIN_CUT_POINTS:
         normals = np.vstack([_face_normal(p, on_face), normals])
     whole = to_manifold(v, f)
-    for n in normals if views is not None else ():
-        c = float(np.quantile(p @ n, KEEP_QUANTILE) + CUT_MARGIN)
+    planes = [(n, float(np.quantile(p @ n, KEEP_QUANTILE) + CUT_MARGIN), False) for n in normals]
+    if hint is not None:
+        hn, hc = _check_hint(hint)
+        planes += [(hn, hc, True), (hn, float(np.quantile(p @ hn, KEEP_QUANTILE) + CUT_MARGIN), True)]
+    hinted = []
+    for n, c, from_hint in planes if views is not None else ():
         if (v @ n).max() <= c + CUT_MARGIN:
             continue  # the prior does not reach past the data this way
         rest = whole.trim_by_plane(tuple(-n), -c)  # keeps -n . p >= -c
@@ -150,10 +161,24 @@ def fit_cut(points, prior: FoodModel, T_fork_prior, view_points=None, density: f
             continue
         rv, rf = from_manifold(rest)
         model = food_from_mesh(rv, rf, prior.food_type)
-        cands.append(_candidate(model, model.T_source_food, (n, c), np.maximum(s, p @ n - c), p, views, density))
-    top = min(c.score for c in cands)
-    best = max((c for c in cands if c.score <= top + TIE), key=lambda c: c.volume)
+        cand = _candidate(model, model.T_source_food, (n, c), np.maximum(s, p @ n - c), p, views, density)
+        (hinted if from_hint else cands).append(cand)
+    top = min(c.score for c in cands + hinted)
+    near = [c for c in hinted if c.score <= top + HINT_TIE]
+    best = min(near, key=lambda c: c.score) if near else \
+        max((c for c in cands + hinted if c.score <= top + TIE), key=lambda c: c.volume)
     return replace(best, cut_points=int(on_face.sum()))
+
+
+def _check_hint(hint) -> tuple[np.ndarray, float]:
+    try:
+        n, c = np.asarray(hint[0], dtype=float).reshape(3), float(hint[1])
+    except (TypeError, ValueError, IndexError) as exc:
+        raise ValueError(f"hint: need (normal (3,), offset [m]), got {hint!r}") from exc
+    norm = float(np.linalg.norm(n))
+    if not (np.all(np.isfinite(n)) and math.isfinite(c) and norm > 1e-9 and abs(c) <= 1.0):
+        raise ValueError(f"hint: need a finite non-zero normal and |offset| <= 1 m, got {hint!r}")
+    return n / norm, c / norm
 
 
 def prefer_cut(cut: CutFit | None, fresh_score: float, margin: float = PRIOR_MARGIN) -> bool:

@@ -127,15 +127,34 @@ def view_poses(T_base_fork, n: int, span: float) -> np.ndarray:
     return out
 
 
+def face_plane(T_fork_mouth) -> tuple[np.ndarray, float]:
+    """(n (3,), c [m]) of the mouth's face plane (z = 0 of T_fork_mouth (4, 4), fork_tip): the food
+    outside the mouth (mouth +z) is n . p <= c.  ValueError for a non-finite or non-rigid pose."""
+    t = np.asarray(T_fork_mouth, dtype=float)
+    if t.shape != (4, 4) or not np.all(np.isfinite(t)) or not np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3),
+                                                                           atol=1e-6):
+        raise ValueError("bite_mouth: need a finite rigid pose")
+    if np.linalg.norm(t[:3, 3]) > MAX_BITE_MOUTH_DISTANCE:
+        raise ValueError(f"bite_mouth: {np.linalg.norm(t[:3, 3]):.2f} m from the fork tip (at most "
+                         f"{MAX_BITE_MOUTH_DISTANCE:g} m at a bite)")
+    z = t[:3, 2]
+    return -z, float(-z @ t[:3, 3])
+
+
+MAX_BITE_MOUTH_DISTANCE = 0.2  # [m] at a bite the mouth is at the fork tip (the food is a few cm)
+
+
 class FoodPerception:
     """The views of one request and their fusion (see the module docstring).  ``prior``: (FoodModel,
     T_fork_food (4, 4)) of the food perceived before (a bite since then cut it): the prior cut by a
-    plane (:mod:`food_cut_fit`) competes with the fresh fit."""
+    plane (:mod:`food_cut_fit`) competes with the fresh fit; ``bite_plane`` (n (3,), c [m]): the face
+    plane at that bite in fork_tip, the rest on n . p <= c (food_cut_fit's hint), or None."""
 
-    def __init__(self, config: PerceptionConfig, prior: tuple | None = None):
+    def __init__(self, config: PerceptionConfig, prior: tuple | None = None, bite_plane: tuple | None = None):
         self.config = config
         self.views: list[View] = []
         self.prior = prior
+        self.bite_plane = bite_plane
 
     def window(self, K, T_base_fork) -> SegmentationWindow:
         """Where the food can be in the image: around the fork tips' pixel and depth."""
@@ -202,7 +221,7 @@ class FoodPerception:
                            views=len(self.views))
         try:
             cut = None if self.prior is None else food_cut_fit.fit_cut(fused.points, *self.prior, view_points=views,
-                                                                          density=c.density)
+                                                                          density=c.density, hint=self.bite_plane)
         except ValueError:  # a prior that cannot be cut (not watertight): the fresh fit alone
             cut = None
         how = ""

@@ -62,6 +62,34 @@ def test_a_slanted_bite_is_the_prior_cut_by_its_plane(prior, tilt, depth):
     assert cut.score < min(fresh.scores.values())  # the cut face explains the cloud better than any primitive
 
 
+@pytest.mark.parametrize("offset_error", [0.0, 0.003])
+def test_a_hinted_bite_plane_is_taken(prior, offset_error):
+    """The face plane at the bite (the coordinator's mouth and fork then), its offset up to 3 mm off
+    (a head that moved since the mouth was last seen): the cut has the hinted normal."""
+    model, t, first = prior
+    tilt, depth = 35.0, 0.02
+    rest, t_rest = bitten(model, t, tilt, depth)
+    n = axis_angle_to_matrix(np.array([1.0, 0.0, 0.0]), math.radians(tilt)) @ np.array([0.0, 1.0, 0.0])
+    c = float((model.vertices @ t[:3, :3].T + t[:3, 3])[:, 1].max() - depth)
+    hint = (2.0 * n, 2.0 * (c + offset_error))   # (any scale)
+    cut = fit_cut(scan_of(rest, t_rest), first.model, first.T_fork_food, VIEWS4, hint=hint)
+    assert cut.cut
+    assert math.degrees(math.acos(min(1.0, float(cut.plane[0] @ n)))) < 0.1
+    assert cut.volume == pytest.approx(rest.volume, rel=0.05)
+
+
+@pytest.mark.parametrize("hint", [(np.zeros(3), 0.0), (np.array([0.0, math.nan, 1.0]), 0.0), ([1.0, 0.0], 0.0),
+                                  (np.array([0.0, 1.0, 0.0]), 5.0), None])
+def test_a_bad_hint_is_refused(prior, hint):
+    model, t, first = prior
+    if hint is None:
+        with pytest.raises(ValueError, match="hint"):
+            fit_cut(scan_of(model, t), first.model, first.T_fork_food, VIEWS4, hint="plane")
+        return
+    with pytest.raises(ValueError, match="hint"):
+        fit_cut(scan_of(model, t), first.model, first.T_fork_food, VIEWS4, hint=hint)
+
+
 def test_no_bite_is_the_prior_whole(prior):
     model, t, first = prior
     cut = fit_cut(scan_of(model, t, seed=5), first.model, first.T_fork_food, VIEWS4)

@@ -67,6 +67,7 @@ class GraphParts:
         # polled (core ros/polling.py): no Python callback per message of the 100 Hz streams while
         # the node waits (with callbacks the idle node took a fifth of a core from the graph)
         self._latest: dict[str, tuple[float, object]] = {}
+        self._detected_mouth = None  # the last /mouth_state that said detected (any age)
         self._readers = {topic: PolledSubscription(node, typ, topic, best_effort(1)) for topic, typ in
                          (("/mouth_state", MouthState), ("/joint_states", JointState), ("/ee_pose", PoseStamped))}
         self._bites: list[float] = []  # arrival times of the person's bite events
@@ -90,6 +91,8 @@ class GraphParts:
         if taken:
             msg, arrival = taken[-1]
             self._latest[topic] = (arrival, msg)
+            if topic == "/mouth_state":
+                self._detected_mouth = next((m for m, _ in reversed(taken) if m.detected), self._detected_mouth)
         got = self._latest.get(topic)
         return got[1] if got is not None and time.monotonic() - got[0] <= max_age else None
 
@@ -235,9 +238,11 @@ class GraphParts:
             raise PartFailed(status_name(CalibrateFT.Result, res.status), res.message)
         return f"payload {res.mass * 1e3:.1f} g, residual {res.residual:.3f} N"
 
-    def perceive(self) -> Food | None:
+    def perceive(self, bite_mouth: PoseStamped | None = None) -> Food | None:
         self._server(self.perceive_client, "/perceive_food (food_perception)")
         req = PerceiveFood.Request(num_views=self.s.perception_views)
+        if bite_mouth is not None:
+            req.bite_mouth = bite_mouth
         res = self._wait(lambda: self.perceive_client.call_async(req), self.s.perceive_timeout,
                          "/perceive_food (food_perception)")
         if res.status == PerceiveFood.Response.NO_FOOD_DETECTED:
@@ -296,6 +301,7 @@ class GraphParts:
             if self.cancel_requested:
                 raise Canceled()
             self.drain_force()
+            self.latest("/mouth_state", 0.0)  # (keeps the last detected mouth: bite_mouth)
             if self.monitor.pull > self.s.pull_force or any(t >= since for t in self._bites):
                 return True
             res = self._held_result()
@@ -303,6 +309,19 @@ class GraphParts:
                 self._release()  # raises PartFailed with the follower's status
             time.sleep(WAIT_STEP)
         return False
+
+    def bite_mouth(self, mouth) -> PoseStamped | None:
+        """The mouth frame at the bite in fork_tip: the last detected mouth (the plan's ``mouth`` when
+        none came since; the food in the mouth hides it) relative to the fork now; None without a fork pose."""
+        fork = self.latest("/ee_pose", 0.5)
+        if fork is None:
+            return None
+        self.latest("/mouth_state", 0.0)
+        seen = self._detected_mouth if self._detected_mouth is not None else mouth
+        out = PoseStamped()
+        out.header.frame_id = "fork_tip"
+        out.pose = pose_msg(np.linalg.inv(matrix_of(fork.pose)) @ matrix_of(seen.pose))
+        return out
 
     def back_out(self, plan, mouth) -> None:
         """Out along the plan reversed, relative to the mouth (base-fixed when the mouth is lost)."""

@@ -41,7 +41,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from bite_transfer_perception import food_perception_params as fp
-from bite_transfer_perception.food_perception import MAX_VIEWS, FoodPerception, PerceiveStatus, view_poses
+from bite_transfer_perception.food_perception import MAX_VIEWS, FoodPerception, PerceiveStatus, face_plane, view_poses
 from bite_transfer_perception.food_segmentation import food_colours_yaml
 from bite_transfer_perception.point_cloud import PoseHistory
 from bite_transfer_perception.ros.camera_sync import CameraSync
@@ -127,6 +127,7 @@ class FoodPerceptionNode(Node):
             raise PerceptionError(PerceiveStatus.INVALID_REQUEST, f"num_views: must be in [0, {MAX_VIEWS}] "
                                   f"(0 = the default {self.settings.num_views}), got {request.num_views}")
         config, s = self.config, self.settings
+        bite_plane = self._bite_plane(request.bite_mouth)
         latest = self.camera.wait_newer(-1.0, s.frame_timeout)
         if latest is None or time.monotonic() - latest.arrival > s.frame_timeout:
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no camera frame (colour, depth and camera_info "
@@ -134,7 +135,7 @@ class FoodPerceptionNode(Node):
         end = time.monotonic() + s.frame_timeout  # (a node just started may not have heard /ee_pose yet)
         while self._pose_age() > POSE_TIMEOUT and time.monotonic() < end:
             time.sleep(0.02)
-        perception = FoodPerception(config, self._prior if s.cut_prior else None)
+        perception = FoodPerception(config, self._prior if s.cut_prior else None, bite_plane)
         if s.active:
             self._active_views(perception, n)
         else:
@@ -144,6 +145,23 @@ class FoodPerceptionNode(Node):
             raise PerceptionError(outcome.status, outcome.message)
         self._prior = (outcome.fit.model, outcome.fit.T_fork_food)  # what the next bite cuts
         return outcome.fit, outcome.message
+
+    @staticmethod
+    def _bite_plane(msg: PoseStamped):
+        """The face plane at the last bite (fork_tip), None without one; INVALID_REQUEST for a bad one."""
+        if not msg.header.frame_id:
+            return None
+        if msg.header.frame_id != "fork_tip":
+            raise PerceptionError(PerceiveStatus.INVALID_REQUEST, f"bite_mouth.header.frame_id: must be 'fork_tip' "
+                                  f"or '' (none), got '{msg.header.frame_id}'")
+        p, o = msg.pose.position, msg.pose.orientation
+        q = np.array([o.x, o.y, o.z, o.w], dtype=float)
+        if not np.all(np.isfinite(q)) or not abs(np.linalg.norm(q) - 1.0) < 1e-3:
+            raise PerceptionError(PerceiveStatus.INVALID_REQUEST, "bite_mouth.pose: need a unit quaternion")
+        try:
+            return face_plane(pose_to_matrix(np.array([p.x, p.y, p.z], dtype=float), q))
+        except ValueError as exc:
+            raise PerceptionError(PerceiveStatus.INVALID_REQUEST, str(exc)) from exc
 
     def _view(self, perception: FoodPerception, after: float, timeout: float):
         """Add the first frame stamped after ``after`` [s] whose fork pose is known (a frame older than
