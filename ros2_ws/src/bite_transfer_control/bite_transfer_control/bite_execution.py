@@ -19,7 +19,9 @@ a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fo
   the goal relative to the last mouth seen (a jump still ends it), and :attr:`mouth_watched` turns
   false (the node then tells the watchdog that the mouth is not required, as in the hold).  On the
   way out (a path away from the mouth, the retreat) the same holds throughout: the fork starts in
-  the mouth, hidden behind the food, and moving away is what a lost mouth calls for;
+  the mouth, hidden behind the food, and moving away is what a lost mouth calls for; a jump there
+  (the tracker finding the face again 2 cm from its held estimate, seen in a demo) does not stop
+  the fork in the mouth either: the rest of the way out is relative to the last mouth trusted;
 * the compensated force: above ``max_force``, or none for ``force_timeout`` -> ABORTED_FORCE;
 * no progress for ``stall_timeout`` while following or backing out (the reference along the path
   stands still and the fork gets no ``STALL_DISTANCE`` nearer the goal: the arm is held back, or
@@ -164,6 +166,8 @@ class BiteExecution:
         self.to_mouth = not self.base_frame and float(np.linalg.norm(ends[1])) < float(np.linalg.norm(ends[0]))
         self.approach = False  # the final approach: within blind_distance of the goal on a path to the mouth
         self.held_short = False  # arrived in contact short of the goal: the hold keeps the fork there
+        self._trusted: np.ndarray | None = None  # the last mouth (4, 4) that came without a loss or a jump
+        self._frozen: np.ndarray | None = None   # on the way out after a jump: the mouth used from then on
         self.arrival = ""      # how the path ended, in words ("at the goal (1.2 mm)", "held back ... at the lips")
 
     @property
@@ -217,8 +221,15 @@ class BiteExecution:
             lost = (f"the mouth jumped {mouth_jump * 1e3:.0f} mm between two messages (limit "
                     f"{lim.max_mouth_jump * 1e3:.0f} mm): not tracked")
         jumped = bool(lost) and not math.isinf(mouth_lost_for) and mouth_lost_for <= lim.mouth_timeout
-        if lost and self.phase != "hold" and (jumped or self.mouth_watched):
+        leaving = self.base_frame or not self.to_mouth or self.phase == "retract"
+        if lost and self.phase != "hold" and not leaving and (jumped or self.mouth_watched):
             return self._end(Outcome.MOUTH_LOST, lost)
+        if jumped and leaving and self._frozen is None and self._trusted is not None:
+            self._frozen = self._trusted  # on the way out: go on relative to the last mouth trusted
+        if self._frozen is not None:
+            T_base_mouth = self._frozen
+        elif not lost:
+            self._trusted = np.asarray(T_base_mouth, dtype=float).copy()
         phase = self.phase
         out = self._advance(T_base_fork, T_base_mouth, dt, bool(lost))
         if phase == "follow" and self.to_mouth and out.distance_to_goal <= lim.blind_distance:

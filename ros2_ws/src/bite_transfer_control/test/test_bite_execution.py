@@ -246,15 +246,25 @@ def test_in_the_final_approach_a_mouth_jump_still_ends_the_bite():
     assert ticks[-1].outcome == Outcome.MOUTH_LOST and "jumped" in ticks[-1].message
 
 
-def test_on_the_way_out_a_lost_mouth_does_not_end_it_but_a_jump_does():
+def test_on_the_way_out_neither_a_lost_mouth_nor_a_jump_ends_it():
     """A path away from the mouth (the back-out) starts with the food in the mouth, hiding it: the
-    fork goes on out relative to the last mouth seen; the watchdog is not asked to watch it."""
+    fork goes on out relative to the last mouth seen; the watchdog is not asked to watch it.  After a
+    jump (the estimate 3 cm off from then on) it goes on relative to the last mouth trusted."""
     plan = straight_plan()[::-1].copy()   # out of the mouth
     execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits())
     assert not execution.to_mouth and not execution.mouth_watched
     fork, ticks = run(execution, plan[0].copy(), mouth_lost_for=lambda k: math.inf if k > 10 else 0.0)
     assert ticks[-1].outcome == Outcome.SUCCEEDED and _distance_to_goal(plan, fork) < 0.003
     execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits())
+    jumped = M.copy()
+    jumped[:3, 3] += [0.0, 0.03, 0.0]
+    fork, ticks = run(execution, plan[0].copy(), mouth_jump=lambda k: 0.03 if k == 11 else 0.0,
+                      mouth_at=lambda k: M if k <= 10 else jumped)
+    assert ticks[-1].outcome == Outcome.SUCCEEDED and _distance_to_goal(plan, fork) < 0.003
+
+
+def test_a_jump_on_the_way_in_ends_it():
+    plan, execution = _executed()
     _, ticks = run(execution, plan[0].copy(), mouth_jump=lambda k: 0.05 if k > 10 else 0.0)
     assert ticks[-1].outcome == Outcome.MOUTH_LOST and "jumped" in ticks[-1].message
 
