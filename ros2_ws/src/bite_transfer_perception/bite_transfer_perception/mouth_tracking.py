@@ -15,7 +15,8 @@ several, the mouth frame from the landmarks and the depth (``mouth_estimation``)
   expected stamp (``bridged``; the filter itself only ever takes measurements); after that,
   nothing: a silent camera is told by the silence (the offered QoS deadline, the consumers'
   timeouts), not by "not detected", which a consumer must take as "the person turned away";
-* with ``occlusion_bridge`` > 0, a frame in which the face or the mouth is not found (the fork and
+* with ``occlusion_bridge`` > 0, a stale frame (not measured), or a frame in which the face or the
+  mouth is not found (the fork and
   the food in front of the face from the camera's side, near the mouth) within that time of the
   last good estimate is bridged by the filter's prediction at its stamp, held where it is after the
   filter's horizon of two camera periods (``bridged``, confidence halved, the reason kept); after
@@ -192,7 +193,10 @@ class MouthTracker:
         self._due = now + 1.5 / c.camera_rate
         self._bridged = False
         if now - stamp > c.frame_timeout:
-            return self.lost(f"stale frame: stamped {now - stamp:.2f} s ago (limit {c.frame_timeout:g} s)")
+            # (not measured; within occlusion_bridge of the last good estimate bridged like a hidden face: a
+            # frame late under load says nothing about the person, and the demo's watchdog faulted on one)
+            return self._not_found(stamp, f"stale frame: stamped {now - stamp:.2f} s ago (limit {c.frame_timeout:g} s)",
+                                   {})
         if (c.fork_hold > 0.0 and occluders is not None and len(occluders) and self._good is not None
                 and self._fork_in_front(np.asarray(occluders, float), np.asarray(K, float))):
             return self._not_found(stamp, "held: the fork is in front of the mouth", {}, limit=c.fork_hold)

@@ -68,6 +68,21 @@ def test_a_stale_frame_is_not_detected_and_keeps_the_last_stamp(tracker, frames)
     np.testing.assert_allclose(stale.T_base_mouth, good.T_base_mouth)
 
 
+def test_with_an_occlusion_bridge_a_stale_frame_is_bridged(frames):
+    rgb, depth, _ = frames[0]
+    t = MouthTracker(TrackerConfig(T_base_camera=CAM.T_base_camera, occlusion_bridge=2.0, camera_rate=5.0))
+    try:
+        good = t.process(10.0, rgb, depth, CAM.K, now=10.05)
+        stale = t.process(10.2, rgb, depth, CAM.K, now=11.5)
+        assert good.detected and stale.detected and stale.bridged
+        assert "stale frame: stamped 1.30 s ago" in stale.reason and stale.stamp == pytest.approx(10.2)
+        np.testing.assert_allclose(stale.T_base_mouth[:3, 3], good.T_base_mouth[:3, 3], atol=1e-3)
+        late = t.process(12.5, rgb, depth, CAM.K, now=14.0)   # 2.5 s after the last good one: lost
+        assert not late.detected and "stale frame" in late.reason
+    finally:
+        t.close()
+
+
 def test_no_face_and_a_mouth_out_of_range_are_not_detected(frames):
     rgb, depth, _ = frames[0]
     near = MouthTracker(TrackerConfig(T_base_camera=CAM.T_base_camera, depth_range=(0.2, 0.4)))
