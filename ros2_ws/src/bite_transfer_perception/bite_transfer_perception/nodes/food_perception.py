@@ -129,6 +129,10 @@ class FoodPerceptionNode(Node):
         config, s = self.config, self.settings
         bite_plane = self._bite_plane(request.bite_mouth)
         latest = self.camera.wait_newer(-1.0, s.frame_timeout)
+        if latest is not None and time.monotonic() - latest.arrival > s.frame_timeout:
+            # an old frame: wait the timeout for a newer one (a node at a lower priority than the loops may
+            # not have run its camera callbacks for a second; the demo's first request was refused in 0.0 s)
+            latest = self.camera.wait_newer(latest.stamp, s.frame_timeout)
         if latest is None or time.monotonic() - latest.arrival > s.frame_timeout:
             raise PerceptionError(PerceiveStatus.SENSOR_TIMEOUT, f"no camera frame (colour, depth and camera_info "
                                   f"of one stamp) in {s.frame_timeout:g} s")
