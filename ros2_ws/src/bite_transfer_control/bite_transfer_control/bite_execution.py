@@ -27,7 +27,7 @@ a start farther than ``start_tolerance`` / ``start_angle_tolerance`` from the fo
   stands still and the fork gets no ``STALL_DISTANCE`` nearer the goal: the arm is held back, or
   does not follow its commands) -> STALLED; the hold at the goal is meant to stand still.  In the
   final approach (or at the end) of a path to the mouth, a fork held back with at least
-  ``contact_force`` for ``settle_time`` without progress (the lips against the food) has arrived
+  ``contact_force`` for ``contact_time`` without progress (the lips against the food) has arrived
   where it is: the hold keeps it there relative to the mouth (not pushing on), or the end follows;
 * a cancel request -> CANCELED.
 
@@ -82,7 +82,9 @@ class ExecutionLimits:
     max_mouth_jump: float = 0.02      # [m] the mouth moving this much between two of its messages: MOUTH_LOST
     stall_timeout: float = 10.0       # [s] no progress this long (following or backing out): STALLED
     blind_distance: float = 0.03      # [m] the final approach to the mouth: the fork this near the goal
-    contact_force: float = 0.25       # [N] held back at the end of the path with this force: arrived (at the lips)
+    contact_force: float = 0.25       # [N] held back at the end of the path with this force ...
+    contact_time: float = 3.0         # [s] ... and no progress this long: arrived (at the lips); a fork creeping
+                                      # through the lips (under 1 mm a second) is still on its way
 
     def __post_init__(self):
         for name, v in self.__dict__.items():
@@ -253,7 +255,7 @@ class BiteExecution:
         self._stall = (s, nearest, idle)
         lim = self.limits
         if (out.phase == "follow" and self.to_mouth and (self.approach or self.follower.s >= self.follower.duration)
-                and force >= lim.contact_force and idle >= self.params.settle_time):
+                and force >= lim.contact_force and idle >= lim.contact_time):
             # (the reference may stand a follow radius ahead, short of the path's end: the fork held back
             # over 1 cm short; the hold then keeps the fork where it arrived, not pushing on to the goal)
             how = (f"held back {out.distance_to_goal * 1e3:.0f} mm short of the goal in contact ({force:.2f} N): "

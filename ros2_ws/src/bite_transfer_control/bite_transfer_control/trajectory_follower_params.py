@@ -61,8 +61,11 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              "mouth not detected or silent (the food hides it) no longer ends the bite; the fork goes on relative to "
              "the last mouth seen and the watchdog is told the mouth is not required", "m",
              range=Range(0.0, 0.1, "(]")),
-    ParamDef("contact_force", "float", 0.25, "at the end of a path to the mouth, a fork held back with this force "
-             "for settle_time without progress has arrived (at the lips)", "N", range=Range(0.0, 10.0, "(]")),
+    ParamDef("contact_force", "float", 0.25, "in the final approach of a path to the mouth, a fork held back with "
+             "this force for contact_time without progress has arrived (at the lips)", "N",
+             range=Range(0.0, 10.0, "(]")),
+    ParamDef("contact_time", "float", 3.0, "see contact_force (a fork creeping through the lips, under 1 mm a "
+             "second, is still on its way)", "s", range=Range(0.0, 30.0, "(]")),
     ParamDef("start_tolerance", "float", 0.03, "the plan's first pose at most this far from the fork", "m",
              range=Range(0.0, 0.5, "(]")),
     ParamDef("start_angle_tolerance", "float", 0.3, "... and at most this angle from it", "rad",

@@ -46,8 +46,10 @@ trajectory_follower:
     stall_timeout: 10.0
     # the final approach of a path to the mouth: from this near the goal a mouth not detected or silent (the food hides it) no longer ends the bite; the fork goes on relative to the last mouth seen and the watchdog is told the mouth is not required [m]; in (0, 0.1]
     blind_distance: 0.03
-    # at the end of a path to the mouth, a fork held back with this force for settle_time without progress has arrived (at the lips) [N]; in (0, 10]
+    # in the final approach of a path to the mouth, a fork held back with this force for contact_time without progress has arrived (at the lips) [N]; in (0, 10]
     contact_force: 0.25
+    # see contact_force (a fork creeping through the lips, under 1 mm a second, is still on its way) [s]; in (0, 30]
+    contact_time: 3.0
     # the plan's first pose at most this far from the fork [m]; in (0, 0.5]
     start_tolerance: 0.03
     # ... and at most this angle from it [rad]; in (0, 3.2]
