@@ -99,8 +99,6 @@ class JointSpaceProblem:
         self.si.setMotionValidator(self._validator)
         self.si.setup()
         self.q0, self.q_goal = np.asarray(q0, float), np.asarray(q_goal, float)
-        self.states_checked = 0
-        self.motions_checked = 0
 
     # --- the planner's checks on FK(q) ---------------------------------------------------
     @staticmethod
@@ -108,13 +106,11 @@ class JointSpaceProblem:
         return np.array([state[i] for i in range(7)])
 
     def _state_ok(self, state) -> bool:
-        self.states_checked += 1
         q = self.q_of(state)
         return self.check.rigid_ok(self.scene.food_pose_at(q)[None]) and self.check.links_ok(q, q)
 
     def motion_ok(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
         """The joint-linear edge: food poses at most edge_resolution apart, one batch; then the links."""
-        self.motions_checked += 1
         p = self.scene.params
         t_a, t_b = self.scene.food_pose_at(q_a), self.scene.food_pose_at(q_b)
         n = max(4, int(math.ceil(pose_distance(t_a, t_b, p.rotation_weight) / p.edge_resolution)))
