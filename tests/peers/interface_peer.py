@@ -9,6 +9,7 @@ Prints READY once everything is up.
 import sys
 
 import rclpy
+from bite_transfer_core.ros.main import try_shutdown
 from bite_transfer_msgs.action import ExecuteBite
 from bite_transfer_msgs.msg import BitePlan, FoodGeometry
 from bite_transfer_msgs.srv import PlanBite
@@ -80,7 +81,7 @@ def main():
         pass
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0
 
 

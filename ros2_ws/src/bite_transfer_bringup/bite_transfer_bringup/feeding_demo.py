@@ -25,6 +25,7 @@ import sys
 import time
 
 import numpy as np
+from bite_transfer_core.ros.main import try_shutdown
 
 from bite_transfer_bringup import demo_pictures as pics
 from bite_transfer_bringup.demo_record import DEAD_BAND, HARD_LIMIT, DemoWatcher, stage_windows, summary
@@ -107,7 +108,7 @@ def run_demo(out: str, overrides: dict, max_bites: int, method: str, graph_file:
     finally:
         if watcher is not None:
             watcher.close()
-        rclpy.try_shutdown()
+        try_shutdown()
         codes = graph.stop()
         say(f"== the graph stopped: {', '.join(f'{n} {c}' for n, c in codes.items())}")
 

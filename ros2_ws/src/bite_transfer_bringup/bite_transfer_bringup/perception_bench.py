@@ -33,6 +33,7 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
+from bite_transfer_core.ros.main import try_shutdown
 
 FOOD_CASES = (("carrot", 1.0), ("carrot", 1.3), ("cantaloupe", 1.0), ("cantaloupe", 0.8), ("celery", 1.0),
               ("celery", 1.3), ("strawberry", 1.0), ("strawberry", 0.8))
@@ -139,7 +140,7 @@ def food_graph(log_dir: str):
         if node is not None:
             node.send_signal(2)
             node.wait(10.0)
-        rclpy.try_shutdown()
+        try_shutdown()
         set_normal(all_threads=True)
 
 
@@ -298,7 +299,7 @@ def tracker_part(seconds: float = 10.0, frames: int = 100) -> dict:
         for p in procs:
             p.wait(10.0)
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
 
 
 def markdown(results: dict) -> str:

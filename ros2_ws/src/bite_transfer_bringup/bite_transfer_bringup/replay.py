@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from bite_transfer_core.ros.main import try_shutdown
 
 from bite_transfer_bringup.waiting import on_executor, wait
 
@@ -160,7 +161,7 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
     finally:
         if spin is not None:
             spin.close()
-        rclpy.try_shutdown()
+        try_shutdown()
         graph.stop()
 
 
@@ -258,7 +259,7 @@ def replay_case(case_dir: str, log_root: str, extra: dict | None = None) -> Repl
     finally:
         if spin is not None:
             spin.close()
-        rclpy.try_shutdown()
+        try_shutdown()
         graph.stop()
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import psutil
+from bite_transfer_core.ros.main import try_shutdown
 
 from bite_transfer_bringup.graph import GraphSpec, NodeSpec, default_graph_path, load_graph, resolve_graph
 
@@ -295,7 +296,7 @@ class Graph:
             finally:
                 node.destroy_node()
         finally:
-            context.try_shutdown()
+            try_shutdown(context)
 
     def supervise(self, stop: threading.Event) -> str | None:
         """Block until ``stop`` is set (None) or a node exits (its name)."""

@@ -20,6 +20,8 @@ import sys
 import threading
 import time
 
+from bite_transfer_core.ros.main import try_shutdown
+
 from bite_transfer_bringup.bag.bagfile import (
     COMPRESSIONS,
     BagError,
@@ -152,7 +154,7 @@ def record(args: argparse.Namespace) -> int:
             recorder.stop()
         executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     total = sum(counts.values())
     print(f"bite-transfer bag: wrote {total} messages to {args.output}: {_counts_line(counts)}",
           file=sys.stderr, flush=True)
@@ -192,7 +194,7 @@ def play(args: argparse.Namespace) -> int:
     finally:
         done.set()
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     print(f"bite-transfer bag: published {sum(counts.values())} messages: {_counts_line(counts)}",
           file=sys.stderr, flush=True)
     return EXIT_OK

@@ -31,6 +31,8 @@ import sys
 import tempfile
 import time
 
+from bite_transfer_core.ros.main import try_shutdown
+
 from bite_transfer_control.rates import SLOW_RATE
 
 
@@ -127,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         client.close()
         graph.stop()
-        rclpy.try_shutdown()
+        try_shutdown()
     hw = reports.get("fake_hardware", [])
     print(f"\ncontrol graph, {os.cpu_count()} cores, camera {'on' if args.camera else 'off'}, {wall:.1f} s of bites")
     print(f"  scheduling: {', '.join(f'{n} {p}' for n, p in policies.items())}")

@@ -29,6 +29,7 @@ import threading
 import time
 
 import numpy as np
+from bite_transfer_core.ros.main import try_shutdown
 
 STREAMS = ("ft", "joint_states", "camera")
 
@@ -192,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
         proc.send_signal(2)
         try:
             proc.wait(10)

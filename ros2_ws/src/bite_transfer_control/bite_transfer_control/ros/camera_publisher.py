@@ -24,6 +24,7 @@ import time
 import traceback
 
 import numpy as np
+from bite_transfer_core.ros.main import try_shutdown
 from bite_transfer_core.ros.qos import IMAGES
 
 from bite_transfer_control.rates import RateMeter
@@ -107,7 +108,7 @@ def camera_main(conn, camera, priority: int = 0) -> None:
         if renderer is not None:
             renderer.close()
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
 
 
 class CameraProcess:

@@ -27,6 +27,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 
+from bite_transfer_core.ros.main import try_shutdown
 from std_srvs.srv import Trigger
 
 BOUND = 0.100            # [s] every row must stop the arm within this
@@ -208,7 +209,7 @@ def run(reps: int, rows=ROWS, log_dir: str | None = None, progress=print) -> lis
         client.close()
         graph.stop()
         if own:
-            rclpy.try_shutdown()
+            try_shutdown()
     return results
 
 

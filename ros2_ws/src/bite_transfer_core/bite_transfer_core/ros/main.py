@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import rclpy
 import rclpy.exceptions
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
@@ -23,6 +24,19 @@ def print_config(text: str) -> None:
     sys.stdout.write(text)
     sys.stdout.flush()
     os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def try_shutdown(context=None) -> None:
+    """``rclpy.try_shutdown()`` that tolerates rclpy's own signal handler: on SIGINT its C++ thread
+    calls rcl_shutdown without the context's lock, so between try_shutdown's ``ok()`` and its
+    ``shutdown()`` the context can already be shut down ("rcl_shutdown already called", a node
+    that stopped cleanly would exit 1: a fresh-clone CI run of test_bringup)."""
+    context = context if context is not None else rclpy.get_default_context()
+    try:
+        context.try_shutdown()
+    except RCLError:
+        if context.ok():
+            raise
 
 
 def events_executor():
@@ -78,4 +92,4 @@ def run_node(make_node: Callable[[], object], node_name: str, config_yaml: Calla
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()

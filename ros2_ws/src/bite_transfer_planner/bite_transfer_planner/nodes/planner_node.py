@@ -37,6 +37,7 @@ import traceback
 import rclpy
 import rclpy.exceptions
 from bite_transfer_core.ros import parameters as ros_params
+from bite_transfer_core.ros.main import try_shutdown
 from bite_transfer_msgs.msg import BitePlan, FoodGeometry, MouthState
 from bite_transfer_msgs.srv import PlanBite
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -196,7 +197,7 @@ def main(args=None) -> None:
             executor.shutdown(timeout_sec=2.0)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
 
 
 if __name__ == "__main__":

@@ -36,6 +36,8 @@ import statistics
 import sys
 import time
 
+from bite_transfer_core.ros.main import try_shutdown
+
 GOAL_MS = 10.0
 
 
@@ -205,7 +207,7 @@ def _measure(server_cmd, log, request, params, method, n_requests, what):
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
     finally:
-        rclpy.try_shutdown(context=context)
+        try_shutdown(context)
         try:
             os.killpg(proc.pid, 2)
             proc.wait(timeout=5.0)
@@ -256,7 +258,7 @@ def serve_reference(response_file: str, hold: float) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0
 
 

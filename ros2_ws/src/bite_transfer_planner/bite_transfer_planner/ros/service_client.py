@@ -17,6 +17,8 @@ from __future__ import annotations
 import os
 import time
 
+from bite_transfer_core.ros.main import try_shutdown
+
 DISCOVERY_TIMEOUT = 10.0  # [s] at most this long for the service to appear
 GONE_GRACE = 1.0  # [s] the server may be missing this long while we wait for its answer
 
@@ -77,7 +79,7 @@ def send_request(request, service_name: str = "/plan_bite", timeout: float = 60.
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
     finally:
-        rclpy.try_shutdown(context=context)
+        try_shutdown(context)
 
 
 def plan_via_service(scene, method: str = "", seed: int = 0, weights=None, plan_timeout: float = 0.0,
