@@ -138,11 +138,15 @@ class Probe:
         self.twist_pub.publish(msg)
 
     def hold_twist(self, v, w=(0.0, 0.0, 0.0), seconds: float = 1.0, rate: float = 100.0, **kw) -> tuple[float, float]:
-        """Publish a constant twist for ``seconds``; (stamp of the first, stamp of the last) [s]."""
+        """Publish a constant twist for ``seconds``; (stamp of the first, stamp of the last) [s].
+        ``self.longest_gap`` [s]: the longest time between two of them (this process starved)."""
         first = last = None
+        self.longest_gap = 0.0
         end = time.time() + seconds
         while time.time() < end:
-            last = time.time()
+            now = time.time()
+            self.longest_gap = max(self.longest_gap, now - last) if last is not None else 0.0
+            last = now
             first = first or last
             self.twist(v, w, stamp=last, **kw)
             time.sleep(1.0 / rate)
@@ -226,12 +230,32 @@ def sim():
 
 
 # ----------------------------------------------------------------------------- arm
+def fresh_counters(sim) -> dict:
+    """The fake hardware's counters from a /diagnostics message sent after this call (1 Hz)."""
+    m = sim.mark("/diagnostics")
+    deadline = time.monotonic() + 5.0
+    while len(sim.since("/diagnostics", m)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return sim.counters()
+
+
 def test_a_constant_twist_moves_the_tip_and_it_stops_without_commands(sim):
-    sim.reset()
-    start = sim.tip()[:3, 3]
-    m = sim.mark("/ee_pose")
-    first, last = sim.hold_twist([0.02, 0.0, 0.0], seconds=1.0)
-    time.sleep(0.4)
+    # The arm stops command_timeout (0.1 s) after the last accepted command and drops a command
+    # that reaches it later than that: a stream with a gap that long on the test's side, or a
+    # command dropped as stale on the arm's (either process starved: a CI run on a loaded machine
+    # measured 15.3 mm instead of 20), measures the machine, not the arm.  It is done again.
+    for attempt in range(3):
+        sim.reset()
+        stale = int(fresh_counters(sim)["commands dropped (stale)"])
+        start = sim.tip()[:3, 3]
+        m = sim.mark("/ee_pose")
+        first, last = sim.hold_twist([0.02, 0.0, 0.0], seconds=1.0)
+        time.sleep(0.4)
+        dropped = int(fresh_counters(sim)["commands dropped (stale)"]) - stale
+        if sim.longest_gap < 0.08 and dropped == 0:
+            break
+    assert sim.longest_gap < 0.08 and dropped == 0, \
+        f"3 disturbed command streams (the last: a {sim.longest_gap:.3f} s gap, {dropped} dropped as stale)"
     poses = [(to_seconds(msg.header.stamp), pose_matrix(msg.pose)[:3, 3]) for _, msg in sim.since("/ee_pose", m)]
     stamps = np.array([s for s, _ in poses])
     xyz = np.array([p for _, p in poses])
