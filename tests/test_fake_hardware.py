@@ -244,7 +244,7 @@ def test_a_constant_twist_moves_the_tip_and_it_stops_without_commands(sim):
     # that reaches it later than that: a stream with a gap that long on the test's side, or a
     # command dropped as stale on the arm's (either process starved: a CI run on a loaded machine
     # measured 15.3 mm instead of 20), measures the machine, not the arm.  It is done again.
-    for attempt in range(3):
+    for _ in range(3):
         sim.reset()
         stale = int(fresh_counters(sim)["commands dropped (stale)"])
         start = sim.tip()[:3, 3]

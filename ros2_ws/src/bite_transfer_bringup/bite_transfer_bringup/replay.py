@@ -236,7 +236,11 @@ def replay_case(case_dir: str, log_root: str, extra: dict | None = None) -> Repl
         for c in (perceive, plan):
             if not c.wait_for_service(timeout_sec=30.0):
                 raise RuntimeError(f"no {c.srv_name}")
-        player = Player(node, bag_dir, topics=list(SENSOR_TOPICS), clock=100.0, discovery_timeout=5.0)
+        # the player's publishers on a node no executor spins: close() destroys them, and destroyed
+        # under the spinning executor they raced its wait set (InvalidHandle in its thread, which
+        # ended: the /plan_bite answer was never taken, a CI run of test_replay[cantaloupe])
+        player_node = rclpy.create_node("replay_player")
+        player = Player(player_node, bag_dir, topics=list(SENSOR_TOPICS), clock=100.0, discovery_timeout=5.0)
         thread = threading.Thread(target=player.play, daemon=True)
         progress(f"[{case['name']}] replaying {player.info.duration_s:.1f} s of sensor data")
         thread.start()
@@ -245,6 +249,7 @@ def replay_case(case_dir: str, log_root: str, extra: dict | None = None) -> Repl
         food_res = wait(perceive.call_async(PerceiveFood.Request()), 60.0, "/perceive_food")
         thread.join(120.0)
         player.close()
+        player_node.destroy_node()
         time.sleep(0.5)
         out.food_status, out.food_message = food_res.status, food_res.message
         _compare_food(out, food_res, recorded["/food_geometry"])

@@ -12,6 +12,11 @@ the publisher, and a best-effort subscriber drops what arrives in between.
 
     player = Player(node, "bag_dir", rate=2.0, topics=["/sim/mouth_state"])
     counts = player.play()    # blocks; player.stop() from another thread (or a signal) ends it
+    player.close()            # destroys its publishers: not while an executor spins ``node``
+
+The player needs no executor; give it a node that no executor spins in another thread, since a
+publisher destroyed under a spinning executor races its wait set (rclpy's InvalidHandle ends the
+executor's thread).
 
 With ``clock`` [Hz] (``ros2 bag play --clock``) it also publishes /clock (rosgraph_msgs/Clock) on
 the bag's timeline, from before the first message on: nodes run with ``use_sim_time`` then see the

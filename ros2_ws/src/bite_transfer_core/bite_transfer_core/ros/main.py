@@ -30,13 +30,15 @@ def try_shutdown(context=None) -> None:
     """``rclpy.try_shutdown()`` that tolerates rclpy's own signal handler: on SIGINT its C++ thread
     calls rcl_shutdown without the context's lock, so between try_shutdown's ``ok()`` and its
     ``shutdown()`` the context can already be shut down ("rcl_shutdown already called", a node
-    that stopped cleanly would exit 1: a fresh-clone CI run of test_bringup)."""
-    context = context if context is not None else rclpy.get_default_context()
+    that stopped cleanly would exit 1: a fresh-clone CI run of test_bringup).  Without ``context``,
+    the default one is replaced as rclpy does, so that ``rclpy.init()`` works again."""
     try:
-        context.try_shutdown()
+        rclpy.try_shutdown(context=context)
     except RCLError:
-        if context.ok():
+        if (context if context is not None else rclpy.get_default_context()).ok():
             raise
+        if context is None:
+            rclpy.try_shutdown()  # shut down already: rclpy drops the default context
 
 
 def events_executor():
