@@ -191,12 +191,16 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         rrt.run()
         # Raw paths for every reached goal; the cheapest few are smoothed (smoothing never
         # raises a cost, so a smoothed path can only overtake raw ones), then all are ranked.
-        plans = [make_plan(scene, method, cost, rrt.comfort, goalset.goals[k], k, *rrt.path(k))
+        # (the start tree's edges keep the costs the search gave them: only the joining edge and
+        # the goal tree's, costed by distance while searching, are costed here)
+        raw_costs = {k: edge_costs(cost, rrt.comfort, *rrt.path(k), rrt.path_costs(k)) for k in sorted(rrt.connections)}
+        plans = [make_plan(scene, method, cost, rrt.comfort, goalset.goals[k], k, *rrt.path(k), raw_costs[k])
                  for k in sorted(rrt.connections)]
         plans.sort(key=lambda p: p.total_cost)
         for n, raw in enumerate(plans[:params.smooth_best]):
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
-                                            params.shortcut_iterations, rng, params.rrt_step)
+                                            params.shortcut_iterations, rng, params.rrt_step,
+                                            raw_costs[raw.goal_index])
             plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
                                  raw.goal_index, poses, joints, costs)
         plans.sort(key=lambda p: p.total_cost)

@@ -12,19 +12,24 @@ from bite_transfer_planner.costs.model import CostModel
 from bite_transfer_planner.search.motion import MotionChecker
 
 
-def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray, joints: np.ndarray) -> np.ndarray:
-    """Per-edge g (L-1,) (Eq. 5 / Eq. 14) for waypoints (L, 4, 4) and joints (L, 7)."""
+def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray, joints: np.ndarray,
+               known: np.ndarray | None = None) -> np.ndarray:
+    """Per-edge g (L-1,) (Eq. 5 / Eq. 14) for waypoints (L, 4, 4) and joints (L, 7); ``known``
+    (L-1,): costs already computed (the search's), NaN where an edge is still to be costed."""
+    if known is None:
+        known = np.full(len(poses) - 1, np.nan)
     return np.array([cost.edge(comfort, poses[i], joints[i], poses[i + 1], joints[i + 1])
-                     for i in range(len(poses) - 1)])
+                     if np.isnan(known[i]) else float(known[i]) for i in range(len(poses) - 1)])
 
 
 def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iterations: int,
-             rng: np.random.Generator, step: float):
+             rng: np.random.Generator, step: float, costs: np.ndarray | None = None):
     """Shortcut smoothing: replace a stretch i..j by a straight, re-checked sub-path when it is
     valid and not more expensive under the method's g. Never raises the cost, never breaks a
-    constraint (every new edge passes MotionChecker.edge). Returns (poses, joints, edge costs)."""
+    constraint (every new edge passes MotionChecker.edge). ``costs``: the path's edge costs when
+    known (computed if None). Returns (poses, joints, edge costs)."""
     poses, joints = list(poses), list(joints)
-    costs = list(edge_costs(cost, comfort, np.array(poses), np.array(joints)))
+    costs = list(edge_costs(cost, comfort, np.array(poses), np.array(joints)) if costs is None else costs)
     for _ in range(iterations):
         if len(poses) < 3:
             break

@@ -44,7 +44,8 @@ from bite_transfer_planner.search.motion import MotionChecker
 
 
 class Tree:
-    """Nodes: T (N, 4, 4) food poses, q (N, 7), parent (N,), g (N,) cost so far."""
+    """Nodes: T (N, 4, 4) food poses, q (N, 7), parent (N,), g (N,) cost so far, c (N,) the
+    cost of the edge from the parent (0 at the root)."""
 
     def __init__(self, t_root: np.ndarray, q_root: np.ndarray, cap: int = 512):
         self.T = np.zeros((cap, 4, 4))
@@ -53,16 +54,17 @@ class Tree:
         self.q = np.zeros((cap, 7))
         self.parent = np.full(cap, -1, dtype=int)
         self.g = np.zeros(cap)
+        self.c = np.zeros(cap)
         self.n = 0
         self.add(t_root, q_root, -1, 0.0)
 
-    def add(self, t, q, parent: int, g: float) -> int:
+    def add(self, t, q, parent: int, g: float, c: float = 0.0) -> int:
         if self.n == len(self.g):
-            for name in ("T", "pos", "quat", "q", "parent", "g"):
+            for name in ("T", "pos", "quat", "q", "parent", "g", "c"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
         i = self.n
-        self.T[i], self.q[i], self.parent[i], self.g[i] = t, q, parent, g
+        self.T[i], self.q[i], self.parent[i], self.g[i], self.c[i] = t, q, parent, g, c
         self.pos[i] = t[:3, 3]
         self.quat[i] = matrix_to_quat(t[:3, :3])
         self.n += 1
@@ -160,10 +162,10 @@ class HBiRRT:
         if not ok:
             return None
         if tree is self.start:
-            g = tree.g[i] + self.cost.edge(self.comfort, tree.T[i], tree.q[i], t_new, q)
+            c = self.cost.edge(self.comfort, tree.T[i], tree.q[i], t_new, q)
         else:
-            g = tree.g[i] + self.cost.distance(tree.T[i], t_new)
-        return tree.add(t_new, q, i, g)
+            c = self.cost.distance(tree.T[i], t_new)
+        return tree.add(t_new, q, i, tree.g[i] + c, c)
 
     def extend(self, tree: Tree, k: int, target: np.ndarray) -> int | None:
         i = self._select(tree, k, target)
@@ -224,3 +226,13 @@ class HBiRRT:
         t = np.concatenate([self.start.T[s_path], gt.T[g_path]])
         q = np.concatenate([self.start.q[s_path], gt.q[g_path]])
         return t, q
+
+    def path_costs(self, k: int) -> np.ndarray:
+        """The method's cost (L-1,) of each edge of ``path(k)`` known from the search: the start
+        tree's edges (costed as they were added, in the path's direction); NaN for the edge that
+        joins the trees and the goal tree's (costed by distance only while searching)."""
+        s_path = self.start.path_to_root(self.connections[k][0])[::-1]
+        g_len = len(self.goal_trees[k].path_to_root(self.connections[k][1]))
+        out = np.full(len(s_path) + g_len - 1, np.nan)
+        out[:len(s_path) - 1] = self.start.c[s_path[1:]]
+        return out
