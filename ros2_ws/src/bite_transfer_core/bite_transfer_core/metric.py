@@ -11,15 +11,22 @@ queries in the h-BiRRT behave. Vectorised over any batch of poses.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from bite_transfer_core.transforms import matrix_to_quat, quat_angle
+from bite_transfer_core.transforms import _matrix_to_quat_single, matrix_to_quat, quat_angle
 
 
 def pose_distance(t_a: np.ndarray, t_b: np.ndarray, rotation_weight: float) -> np.ndarray:
     """d between transforms (..., 4, 4) and (..., 4, 4) (broadcast) -> (...) [m]."""
     t_a = np.asarray(t_a, float)
     t_b = np.asarray(t_b, float)
+    if t_a.shape == (4, 4) and t_b.shape == (4, 4):  # one pair, in plain floats (the planner's hot path)
+        qa, qb = _matrix_to_quat_single(t_a[:3, :3]).tolist(), _matrix_to_quat_single(t_b[:3, :3]).tolist()
+        dot = abs(sum(a * b for a, b in zip(qa, qb)))
+        dp = math.dist(t_a[:3, 3].tolist(), t_b[:3, 3].tolist())
+        return np.float64(dp + rotation_weight * 2.0 * math.acos(min(dot, 1.0)))
     dp = np.linalg.norm(t_a[..., :3, 3] - t_b[..., :3, 3], axis=-1)
     ang = quat_angle(matrix_to_quat(t_a[..., :3, :3]), matrix_to_quat(t_b[..., :3, :3]))
     return dp + rotation_weight * ang

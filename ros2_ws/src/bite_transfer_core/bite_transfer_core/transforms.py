@@ -278,6 +278,8 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Spherical interpolation of unit quaternions (..., 4) at fractions s (...)."""
     q0 = np.asarray(q0, dtype=float)
     q1 = np.asarray(q1, dtype=float)
+    if q0.shape == (4,) and q1.shape == (4,) and np.ndim(s) == 0:
+        return _slerp_single(q0, q1, float(s))
     s = np.asarray(s, dtype=float)[..., None]
     dot = np.sum(q0 * q1, axis=-1, keepdims=True)
     q1 = np.where(dot < 0, -q1, q1)
@@ -292,13 +294,43 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def _slerp_weights(qa: list[float], qb: list[float]) -> tuple[list[float], float, float]:
+    """(qb on qa's side, theta, sin theta) of two unit quaternions (plain floats)."""
+    dot = sum(a * b for a, b in zip(qa, qb))
+    if dot < 0:
+        qb, dot = [-b for b in qb], -dot
+    theta = math.acos(min(dot, 1.0))
+    return qb, theta, math.sin(theta)
+
+
+def _slerp_single(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    """quat_slerp of two quaternions (4,) at one fraction, in plain floats (the planner's hot path)."""
+    qa = q0.tolist()
+    qb, theta, sin_t = _slerp_weights(qa, q1.tolist())
+    if sin_t < 1e-6:
+        w0, w1 = 1.0 - s, s
+    else:
+        w0, w1 = math.sin((1.0 - s) * theta) / sin_t, math.sin(s * theta) / sin_t
+    q = [w0 * a + w1 * b for a, b in zip(qa, qb)]
+    n = math.sqrt(sum(v * v for v in q))
+    return np.array([v / n for v in q])
+
+
 def interpolate_poses(t_a: np.ndarray, t_b: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Poses (len(s), 4, 4) between t_a and t_b: positions linear, rotations slerp."""
     s = np.atleast_1d(np.asarray(s, float))
-    qa, qb = matrix_to_quat(t_a[:3, :3]), matrix_to_quat(t_b[:3, :3])
-    quats = quat_slerp(np.broadcast_to(qa, (len(s), 4)), np.broadcast_to(qb, (len(s), 4)), s)
-    pos = t_a[:3, 3] + s[:, None] * (t_b[:3, 3] - t_a[:3, 3])
-    return make_transform(quat_to_matrix(quats), pos)
+    t_a, t_b = np.asarray(t_a, float), np.asarray(t_b, float)
+    qa = _matrix_to_quat_single(t_a[:3, :3]).tolist()
+    qb, theta, sin_t = _slerp_weights(qa, _matrix_to_quat_single(t_b[:3, :3]).tolist())
+    if sin_t < 1e-6:
+        w0, w1 = 1.0 - s, s
+    else:
+        w0, w1 = np.sin((1.0 - s) * theta) / sin_t, np.sin(s * theta) / sin_t
+    out = np.zeros((len(s), 4, 4))
+    out[:, :3, :3] = quat_to_matrix(w0[:, None] * np.array(qa) + w1[:, None] * np.array(qb))
+    out[:, :3, 3] = t_a[:3, 3] + s[:, None] * (t_b[:3, 3] - t_a[:3, 3])
+    out[:, 3, 3] = 1.0
+    return out
 
 
 @dataclass

@@ -91,7 +91,7 @@ def test_fk_ik_round_trip_random(robot):
         assert res.success, res
         pe, re = robot.pose_error(res.q, t)
         assert pe < 1e-3 and re < 1e-2
-        assert res.pos_err == pytest.approx(pe, abs=1e-9)
+        assert res.pos_err == pytest.approx(pe, abs=1e-9) and res.rot_err == pytest.approx(re, abs=1e-6)
         assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)
 
 

@@ -4,9 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from bite_transfer_core.metric import pose_distance
 from bite_transfer_core.transforms import (
     Pose,
     axis_angle_to_matrix,
+    interpolate_poses,
     invert_transform,
     make_transform,
     matrix_to_quat,
@@ -47,6 +49,34 @@ def test_slerp_midpoint():
     q1 = matrix_to_quat(axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), 1.0))
     mid = quat_slerp(q0, q1, 0.5)
     assert rotation_angle(quat_to_matrix(q0), quat_to_matrix(mid)) == pytest.approx(0.5)
+
+
+def _random_poses(rng, n):
+    return make_transform(axis_angle_to_matrix(rng.normal(size=(n, 3)), rng.uniform(0.0, math.pi, n)),
+                          rng.normal(size=(n, 3)) * 0.1)
+
+
+def test_the_single_pair_fast_paths_agree_with_the_batch_forms():
+    # the planner's hot paths (one pose pair in plain floats) against the vectorised forms
+    rng = np.random.default_rng(3)
+    a, b = _random_poses(rng, 200), _random_poses(rng, 200)
+    a[:5, :3, :3] = b[:5, :3, :3]  # same rotation: slerp's small-angle branch
+    batch = pose_distance(a, b, 0.05)
+    single = np.array([pose_distance(x, y, 0.05) for x, y in zip(a, b)])
+    np.testing.assert_allclose(single, batch, atol=1e-12)
+    qa, qb = matrix_to_quat(a[:, :3, :3]), matrix_to_quat(b[:, :3, :3])
+    s = rng.uniform(size=200)
+    np.testing.assert_allclose(np.array([quat_slerp(x, y, f) for x, y, f in zip(qa, qb, s)]),
+                               quat_slerp(qa, qb, s), atol=1e-12)
+    for x, y in zip(a[:20], b[:20]):
+        f = np.linspace(0.0, 1.0, 7)
+        got = interpolate_poses(x, y, f)
+        want = quat_slerp(np.broadcast_to(matrix_to_quat(x[:3, :3]), (7, 4)),
+                          np.broadcast_to(matrix_to_quat(y[:3, :3]), (7, 4)), f)
+        np.testing.assert_allclose(got[:, :3, :3], quat_to_matrix(want), atol=1e-12)
+        np.testing.assert_allclose(got[:, :3, 3], x[:3, 3] + f[:, None] * (y[:3, 3] - x[:3, 3]), atol=1e-15)
+        np.testing.assert_allclose(got[[0, -1]], [x, y], atol=1e-12)
+        np.testing.assert_allclose(got[:, 3], np.broadcast_to([0.0, 0.0, 0.0, 1.0], (7, 4)))
 
 
 def test_bad_quaternions_and_poses_name_the_field():

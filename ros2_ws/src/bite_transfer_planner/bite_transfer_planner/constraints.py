@@ -81,9 +81,9 @@ def projection_counts(mouth: MouthModel, vertices, edges, T_mouth_food, margin: 
     e0, e1 = edges[:, 0], edges[:, 1]
     za, zb = z[:, e0], z[:, e1]
     cross = neg[:, e0] != neg[:, e1]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = za / (za - zb)
-    s = np.where(cross, s, 0.0)
+    # (where no edge crosses, a harmless denominator: no errstate context, which costs more
+    # than the division for the planner's small batches)
+    s = np.where(cross, za, 0.0) / np.where(cross, za - zb, 1.0)
     xc = x[:, e0] + s * (x[:, e1] - x[:, e0])
     yc = y[:, e0] + s * (y[:, e1] - y[:, e0])
     bad_c = cross & (xc * xc + yc * yc > 1.0)

@@ -23,6 +23,7 @@ Not thread-safe: FK and IK set the joint state of the client's robot.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -33,7 +34,7 @@ import trimesh
 
 from bite_transfer_core.frames import ARM_JOINT_NAMES, HOME_Q
 from bite_transfer_core.geometry.fork import GRASP_FINGER_OPENING, T_HAND_FORKTIP, fork_mesh, load_panda_mesh
-from bite_transfer_core.transforms import matrix_to_quat, quat_to_matrix, rotation_angle
+from bite_transfer_core.transforms import _quat_to_matrix_single, matrix_to_quat, quat_to_matrix, rotation_angle
 
 # Reach bound: the hand flange is never farther than this from the shoulder (joint 2 axis at
 # z = 0.333): 0.3266 (upper arm) + 0.3928 (forearm) + 0.1385 (wrist to flange) m, plus margin.
@@ -108,6 +109,7 @@ class PandaFork:
         self._ik_damping = [0.01] * n_dof
         self._t_hand_forktip = T_HAND_FORKTIP.copy()
         self._t_forktip_hand = np.linalg.inv(T_HAND_FORKTIP)
+        self._p_hand_forktip = T_HAND_FORKTIP[:3, 3].tolist()
         # random restarts for ik(): a fixed bank, so a call's result never depends on history
         self._restart_bank = np.random.default_rng(0).uniform(self.lower, self.upper, (64, 7))
         self._meshes: dict[str, trimesh.Trimesh] | None = None
@@ -144,9 +146,10 @@ class PandaFork:
 
     def set_q(self, q) -> None:
         """Set the client's arm joints to q (7,) [rad] (skipped when unchanged)."""
-        q = self._check_q(q)
-        if self._q_set is not None and np.array_equal(q, self._q_set):
+        q = np.asarray(q, dtype=float)
+        if self._q_set is not None and q.shape == (7,) and (q == self._q_set).all():
             return
+        q = self._check_q(q)
         p.resetJointStatesMultiDof(self.body, self._joint_idx, [[float(x)] for x in q],
                                    physicsClientId=self.client)
         self._q_set = q.copy()
@@ -221,6 +224,20 @@ class PandaFork:
         return (float(np.linalg.norm(t[:3, 3] - t_target[:3, 3])),
                 float(rotation_angle(t[:3, :3], t_target[:3, :3])))
 
+    def _errors(self, q, tip: list[float], hand_quat: list[float]) -> tuple[float, float]:
+        """pose_error for ik's loop in plain floats: the fork tip's distance to ``tip`` (3,) [m]
+        and the hand's rotation angle to ``hand_quat`` (x, y, z, w) [rad] (the same angle as the
+        fork tip's, which is rigid with the hand)."""
+        self.set_q(q)
+        st = p.getLinkState(self.body, self._hand_idx, computeForwardKinematics=1, physicsClientId=self.client)
+        r = _quat_to_matrix_single(np.asarray(st[5])).tolist()
+        x, y, z = self._p_hand_forktip
+        pos = [st[4][k] + r[k][0] * x + r[k][1] * y + r[k][2] * z - tip[k] for k in range(3)]
+        # (pybullet's quaternion is unit only to about 1e-8: near 0 the angle needs it normalised)
+        n = math.sqrt(sum(a * a for a in st[5]))
+        dot = abs(sum(a * b for a, b in zip(st[5], hand_quat))) / n
+        return math.sqrt(pos[0] ** 2 + pos[1] ** 2 + pos[2] ** 2), 2.0 * math.acos(min(dot, 1.0))
+
     def ik(self, t_base_forktip, q_seed=None, max_iters: int = 20, tol_pos: float = 1e-3,
            tol_rot: float = 1e-2, n_restarts: int = 24, n_null: int = 2) -> IKResult:
         """Joint vector reaching T_base_forktip (4, 4), verified by FK.
@@ -241,6 +258,7 @@ class PandaFork:
         t_hand = t_target @ self._t_forktip_hand
         pos = t_hand[:3, 3].tolist()
         quat = matrix_to_quat(t_hand[:3, :3]).tolist()
+        tip = t_target[:3, 3].tolist()
         if np.linalg.norm(t_hand[:3, 3] - _SHOULDER) > _MAX_REACH:
             q0 = self.home if q_seed is None else self._check_q(q_seed)
             e_pos, e_rot = self.pose_error(q0, t_target)
@@ -268,7 +286,7 @@ class PandaFork:
                         self.body, self._hand_idx, pos, quat, jointDamping=self._ik_damping,
                         maxNumIterations=50, residualThreshold=1e-7, physicsClientId=self.client)
                 q = np.clip(np.asarray(sol[:7]), self.lower, self.upper)
-                e_pos, e_rot = self.pose_error(q, t_target)
+                e_pos, e_rot = self._errors(q, tip, quat)
                 if best is None or e_pos + 0.1 * e_rot < best.pos_err + 0.1 * best.rot_err:
                     best = IKResult(q.copy(), False, e_pos, e_rot)
                 if e_pos <= tol_pos and e_rot <= tol_rot:
@@ -292,7 +310,7 @@ class PandaFork:
                 self.body, self._hand_idx, pos, quat, jointDamping=self._ik_damping,
                 maxNumIterations=50, residualThreshold=1e-7, physicsClientId=self.client)
             q = np.clip(np.asarray(sol[:7]), self.lower, self.upper)
-            e_pos, e_rot = self.pose_error(q, t_target)
+            e_pos, e_rot = self._errors(q, t_target[:3, 3].tolist(), quat)
             if e_pos + 0.1 * e_rot >= res.pos_err + 0.1 * res.rot_err:
                 break
             res = IKResult(q, True, e_pos, e_rot)
