@@ -211,7 +211,9 @@ def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
                 canceled["start"] = np.array(next(p for t, p in reversed(watcher.poses)
                                                   if t < stages[-1][0])[:3])
             canceled["t"] = time.monotonic()
-            wait(watcher.on_executor(handle.cancel_goal_async), 10.0, "cancel")
+            # (the answer's latency is not what is tested: a fresh-clone run on a loaded machine had
+            # none within 10 s although the coordinator had logged the cancel and backed out)
+            wait(watcher.on_executor(handle.cancel_goal_async), 30.0, "cancel")
             return True
         return False
     res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1), on_stage=cancel_in_transfer)
