@@ -91,11 +91,9 @@ class PandaFork:
         self.upper = np.array([inf[9] for inf in infos])   # (7,) [rad]
         self.home = HOME_Q.copy()
         self._hand_idx = child_to_index["panda_hand"]
-        # link index for each mesh frame (-1: base); mesh frame = link frame @ offset
+        # link index for each mesh frame (-1: base); mesh frame = link frame, except the right
+        # finger's mesh, turned by pi about z (URDF): fk_links_array
         self._mesh_link_idx = [-1] + [child_to_index[n] for n in LINK_NAMES[1:]]
-        # mesh frame = link frame, except the right finger's mesh, turned by pi about z (URDF)
-        self._mesh_offset = np.tile(np.eye(4), (len(LINK_NAMES), 1, 1))
-        self._mesh_offset[LINK_NAMES.index("panda_rightfinger")] = np.diag([-1.0, -1.0, 1.0, 1.0])
         self._state_idx = [i for i in self._mesh_link_idx if i >= 0]
         self._right_finger = LINK_NAMES.index("panda_rightfinger")
         # fingers fixed at the grasp width; every movable DoF for the IK null space
@@ -187,17 +185,15 @@ class PandaFork:
         self.set_q(q)
         states = p.getLinkStates(self.body, self._state_idx, computeForwardKinematics=1,
                                  physicsClientId=self.client)
-        pos = np.empty((len(LINK_NAMES), 3))
-        quat = np.empty((len(LINK_NAMES), 4))
-        pos[0], quat[0] = 0.0, (0.0, 0.0, 0.0, 1.0)  # fixed base at the origin (URDF link frame)
-        for k, st in enumerate(states, start=1):
-            pos[k] = st[4]
-            quat[k] = st[5]
+        pos = np.array([(0.0, 0.0, 0.0)] + [st[4] for st in states])  # fixed base at the origin
+        quat = np.array([(0.0, 0.0, 0.0, 1.0)] + [st[5] for st in states])
         t = np.zeros((len(LINK_NAMES), 4, 4))
         t[:, :3, :3] = quat_to_matrix(quat)
         t[:, :3, 3] = pos
         t[:, 3, 3] = 1.0
-        return t @ self._mesh_offset
+        # mesh frame = link frame @ offset: only the right finger's differs (x, y negated)
+        t[self._right_finger, :3, :2] *= -1.0
+        return t
 
     def fk_links_poses(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Mesh-frame poses at q (7,) as pybullet gives them: positions (L, 3) [m] and

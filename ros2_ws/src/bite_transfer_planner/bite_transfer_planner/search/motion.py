@@ -49,15 +49,15 @@ class MotionChecker:
         """No non-hand link vertex behind the face plane along the joint interpolation."""
         n = max(1, int(math.ceil(np.max(np.abs(q_b - q_a)) / self.params.link_check_step)))
         robot = self.scene.robot
-        t_mb = self.scene.T_mouth_base
+        face_row = self.scene.T_mouth_base[2]  # only the links' z in the mouth frame matters
         for s in np.linspace(1.0 / n, 1.0, n):
-            links = t_mb @ robot.fk_links_array(q_a + s * (q_b - q_a))
-            sl = links[self.sphere_links]
-            zc = np.einsum("nj,nj->n", sl[:, 2, :3], self.sphere_centres) + sl[:, 2, 3]
+            z_rows = face_row @ robot.fk_links_array(q_a + s * (q_b - q_a))  # (L, 4)
+            sl = z_rows[self.sphere_links]
+            zc = np.einsum("nj,nj->n", sl[:, :3], self.sphere_centres) + sl[:, 3]
             if np.all(zc - self.sphere_radii > 0.0):
                 continue
-            r = links[self.link_ids, 2, :3]
-            z = np.einsum("nj,nj->n", r, self.link_vertices) + links[self.link_ids, 2, 3]
+            r = z_rows[self.link_ids]
+            z = np.einsum("nj,nj->n", r[:, :3], self.link_vertices) + r[:, 3]
             if z.min() <= 0.0:
                 return False
         return True
