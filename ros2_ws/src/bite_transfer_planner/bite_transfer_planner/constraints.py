@@ -78,16 +78,19 @@ def projection_counts(mouth: MouthModel, vertices, edges, T_mouth_food, margin: 
     q = x * x + y * y  # normalised ellipse radius^2
     neg = z < 0.0
     bad_v = neg & ((q > 1.0) | (z < -mouth.depth + margin))
-    e0, e1 = edges[:, 0], edges[:, 1]
-    za, zb = z[:, e0], z[:, e1]
-    cross = neg[:, e0] != neg[:, e1]
-    # (where no edge crosses, a harmless denominator: no errstate context, which costs more
-    # than the division for the planner's small batches)
-    s = np.where(cross, za, 0.0) / np.where(cross, za - zb, 1.0)
-    xc = x[:, e0] + s * (x[:, e1] - x[:, e0])
-    yc = y[:, e0] + s * (y[:, e1] - y[:, e0])
-    bad_c = cross & (xc * xc + yc * yc > 1.0)
-    return bad_v.sum(axis=1), bad_c.sum(axis=1)
+    # only the (few) edges that cross the face plane are intersected with it: gathered by index,
+    # so a batch costs in proportion to its crossings, not to B x E
+    b_idx, e_idx = np.nonzero(neg[:, edges[:, 0]] != neg[:, edges[:, 1]])
+    bad_c = np.zeros(len(t), dtype=np.int64)
+    if b_idx.size:
+        a0, a1 = edges[e_idx, 0], edges[e_idx, 1]
+        za, zb = z[b_idx, a0], z[b_idx, a1]
+        s = za / (za - zb)  # one end below the plane, one not: za != zb
+        xa, ya = x[b_idx, a0], y[b_idx, a0]
+        xc = xa + s * (x[b_idx, a1] - xa)
+        yc = ya + s * (y[b_idx, a1] - ya)
+        bad_c = np.bincount(b_idx[xc * xc + yc * yc > 1.0], minlength=len(t))
+    return np.count_nonzero(bad_v, axis=1), bad_c
 
 
 def projection_check(mouth: MouthModel, food_vertices, food_edges, T_mouth_food, attached=None,

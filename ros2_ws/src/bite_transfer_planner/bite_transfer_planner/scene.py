@@ -31,7 +31,7 @@ from bite_transfer_core.geometry.mouth import MouthModel
 from bite_transfer_core.geometry.robot import HAND_LINK_NAMES, IKResult, PandaFork
 from bite_transfer_core.transforms import axis_angle_to_matrix, invert_transform, make_transform, validate_transforms
 
-from bite_transfer_planner.constraints import exact_check, projection_check
+from bite_transfer_planner.constraints import combine_bodies, exact_check, projection_check
 from bite_transfer_planner.costs.efficiency import volume_outside
 from bite_transfer_planner.params import PlannerParams
 
@@ -144,6 +144,11 @@ class Scene:
         for v, _ in self.attached:
             centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
             self._attached_spheres.append((centre, float(np.linalg.norm(v - centre, axis=1).max())))
+        # food, fork and hand for the planner's edges (motion_batch_check): bounding spheres in the
+        # food frame, and the bodies that reach behind the face plane stacked into one
+        self._rigid_bodies = [(self.food.vertices, self.food.edges)] + list(self.attached)
+        self._rigid_spheres = [(np.zeros(3), self._food_radius)] + list(self._attached_spheres)
+        self._rigid_stacks: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     # --- construction --------------------------------------------------------------------
     @classmethod
@@ -199,9 +204,27 @@ class Scene:
     # --- batched goal check (sampling) --------------------------------------------------
     def motion_batch_check(self, T_mouth_food: np.ndarray) -> np.ndarray:
         """C0 + C1 of the food, fork and hand at poses (B, 4, 4) (the planner's edges): the
-        goal check's cascade without C2."""
-        return self.goal_batch_check(self.mouth, self.food.vertices, self.food.edges, T_mouth_food,
-                                     require_inside=False)
+        goal check without C2.  The bodies whose bounding sphere reaches behind the face plane
+        at some pose go through one projection together (an edge's few poses: one call costs
+        less than a stage per body); a body in front of the face passes either way, so the
+        answer is the cascade's (goal_batch_check with require_inside=False)."""
+        t = np.asarray(T_mouth_food, float)
+        ok = np.ones(len(t), dtype=bool)
+        rows = np.zeros(len(t), dtype=bool)
+        need = []
+        for k, (centre, radius) in enumerate(self._rigid_spheres):
+            near = t[:, 2, :3] @ centre + t[:, 2, 3] - radius < 0.0
+            if near.any():
+                need.append(k)
+                rows |= near
+        if need:
+            key = tuple(need)
+            if key not in self._rigid_stacks:
+                first, *rest = (self._rigid_bodies[k] for k in key)
+                self._rigid_stacks[key] = combine_bodies(*first, rest)
+            idx = np.flatnonzero(rows)
+            ok[idx] = projection_check(self.mouth, *self._rigid_stacks[key], t[idx], margin=self.params.clearance)
+        return ok
 
     def goal_batch_check(self, mouth: MouthModel, vertices: np.ndarray, edges: np.ndarray,
                          T_mouth_food: np.ndarray, require_inside: bool = True) -> np.ndarray:

@@ -54,6 +54,24 @@ def test_goal_cascade_equals_full_projection_and_c2(scenes):
         assert fast.sum() > 5, preset
 
 
+def test_the_edge_check_equals_the_full_projection_without_c2(scenes):
+    # motion_batch_check (the bodies near the face in one projection) against the checks one by one,
+    # on goal samples pulled out along the mouth axis by up to 15 cm (in the face, at it, in front)
+    rng = np.random.default_rng(11)
+    for preset, s in scenes.items():
+        dist = GoalDistribution.from_params(s.params, s.food.extents)
+        t = dist.sample(3000, rng, s.T_fork_food)
+        t[:, 2, 3] += rng.uniform(-0.02, 0.15, len(t))
+        full = projection_check(s.mouth, s.food.vertices, s.food.edges, t, attached=s.attached,
+                                margin=s.params.clearance)
+        for rows in (slice(None), slice(0, 7), slice(100, 101)):
+            got = s.motion_batch_check(t[rows])
+            np.testing.assert_array_equal(got, full[rows], err_msg=preset)
+            np.testing.assert_array_equal(got, s.goal_batch_check(s.mouth, s.food.vertices, s.food.edges, t[rows],
+                                                                  require_inside=False), err_msg=preset)
+        assert 0.05 < full.mean() < 0.95, (preset, full.mean())
+
+
 def test_exact_goal_check_rejects_unreachable_and_colliding(scenes):
     s = scenes["horizontal"]
     far = make_transform(np.eye(3), [0.0, 0.0, 1.5])  # 1.5 m in front of the face: out of reach
