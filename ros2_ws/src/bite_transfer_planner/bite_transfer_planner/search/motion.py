@@ -37,6 +37,7 @@ class MotionChecker:
                                         for k in self.sphere_links])
         self.sphere_radii = np.array([np.linalg.norm(self.link_vertices[self.link_ids == k] - c, axis=1).max()
                                       for k, c in zip(self.sphere_links, self.sphere_centres)])
+        self._vertices_of = {int(k): self.link_vertices[self.link_ids == k] for k in self.sphere_links}
         self.n_ik = 0
         self.n_edges = 0
         self.failures = {"rigid": 0, "ik": 0, "joint_step": 0, "links": 0}
@@ -54,12 +55,11 @@ class MotionChecker:
             z_rows = face_row @ robot.fk_links_array(q_a + s * (q_b - q_a))  # (L, 4)
             sl = z_rows[self.sphere_links]
             zc = np.einsum("nj,nj->n", sl[:, :3], self.sphere_centres) + sl[:, 3]
-            if np.all(zc - self.sphere_radii > 0.0):
-                continue
-            r = z_rows[self.link_ids]
-            z = np.einsum("nj,nj->n", r[:, :3], self.link_vertices) + r[:, 3]
-            if z.min() <= 0.0:
-                return False
+            behind = zc - self.sphere_radii <= 0.0
+            # the vertices of only the links whose sphere reaches behind the face (the rest are in front)
+            for k in self.sphere_links[behind]:
+                if (self._vertices_of[k] @ z_rows[k, :3]).min() + z_rows[k, 3] <= 0.0:
+                    return False
         return True
 
     def edge(self, t_a, q_a, t_b, q_b=None):
