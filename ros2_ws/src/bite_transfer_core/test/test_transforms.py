@@ -8,6 +8,7 @@ from bite_transfer_core.metric import pose_distance
 from bite_transfer_core.transforms import (
     Pose,
     axis_angle_to_matrix,
+    interpolate_pose,
     interpolate_poses,
     invert_transform,
     make_transform,
@@ -77,6 +78,8 @@ def test_the_single_pair_fast_paths_agree_with_the_batch_forms():
         np.testing.assert_allclose(got[:, :3, 3], x[:3, 3] + f[:, None] * (y[:3, 3] - x[:3, 3]), atol=1e-15)
         np.testing.assert_allclose(got[[0, -1]], [x, y], atol=1e-12)
         np.testing.assert_allclose(got[:, 3], np.broadcast_to([0.0, 0.0, 0.0, 1.0], (7, 4)))
+        for k, fk in enumerate(f):
+            np.testing.assert_allclose(interpolate_pose(x, y, float(fk)), got[k], atol=1e-12)
 
 
 def test_bad_quaternions_and_poses_name_the_field():

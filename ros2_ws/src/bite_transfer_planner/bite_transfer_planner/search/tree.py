@@ -28,8 +28,7 @@ import time
 
 import numpy as np
 from bite_transfer_core.transforms import (
-    interpolate_poses,
-    make_transform,
+    interpolate_pose,
     matrix_to_quat,
     quat_angle,
     quat_slerp,
@@ -72,8 +71,13 @@ class Tree:
 
     def distances(self, t: np.ndarray, w: float) -> np.ndarray:
         """Pose-metric distance (N,) of every node to pose t (4, 4)."""
-        dp = np.linalg.norm(self.pos[:self.n] - t[:3, 3], axis=1)
-        return dp + w * quat_angle(self.quat[:self.n], matrix_to_quat(t[:3, :3]))
+        return self.distances_of(self.pos[:self.n], self.quat[:self.n], t, w)
+
+    @staticmethod
+    def distances_of(pos: np.ndarray, quat: np.ndarray, t: np.ndarray, w: float) -> np.ndarray:
+        """Pose-metric distance (N,) of nodes (positions (N, 3), quaternions (N, 4)) to pose t (4, 4)."""
+        dp = np.linalg.norm(pos - t[:3, 3], axis=1)
+        return dp + w * quat_angle(quat, matrix_to_quat(t[:3, :3]))
 
     def path_to_root(self, i: int) -> list[int]:
         out = []
@@ -106,6 +110,7 @@ class HBiRRT:
         self.iterations = 0
         self.timed_out = False
         self.first_connection: float | None = None  # [perf_counter s] when the first goal tree connected
+        self._h: dict[tuple[int, int], np.ndarray] = {}  # _heuristic's values per (tree, goal)
         self._q_start = matrix_to_quat(self.t_start[:3, :3])
         self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
         pts = np.array([t_start[:3, 3]] + [g.T_mouth_food[:3, 3] for g in goals])
@@ -121,23 +126,48 @@ class HBiRRT:
         axis = self.rng.normal(size=3)
         ang = self.rng.uniform(0.0, 0.3)
         half = 0.5 * ang
-        dq = np.concatenate([axis / np.linalg.norm(axis) * math.sin(half), [math.cos(half)]])
-        r = quat_to_matrix(dq) @ quat_to_matrix(quat)
-        return make_transform(r, pos)
+        ax, ay, az = axis.tolist()
+        k_sin = math.sin(half) / math.sqrt(ax * ax + ay * ay + az * az)
+        # the perturbation composed with the slerped rotation as quaternions (dq * quat), one matrix
+        x1, y1, z1, w1 = ax * k_sin, ay * k_sin, az * k_sin, math.cos(half)
+        x2, y2, z2, w2 = quat.tolist()
+        q = np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                      w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
+        t = np.eye(4)
+        t[:3, :3] = quat_to_matrix(q)
+        t[:3, 3] = pos
+        return t
+
+    def _choice(self, weights: np.ndarray) -> int:
+        """``rng.choice(len(weights), p=weights / weights.sum())`` without its checks of p: the
+        same draw from the same stream (numpy's Generator.choice: the cdf, one random(), a
+        right-sided search)."""
+        cdf = weights.cumsum()
+        cdf /= cdf[-1]
+        return int(cdf.searchsorted(self.rng.random(), side="right"))
 
     def pick_goal_tree(self, open_goals: list[int]) -> int:
         c = self.goal_cost[open_goals]
-        tau = 0.5 * (c.max() - c.min()) + 1e-6
-        p = np.exp(-(c - c.min()) / tau)
-        return open_goals[int(self.rng.choice(len(open_goals), p=p / p.sum()))]
+        lo = c.min()
+        tau = 0.5 * (c.max() - lo) + 1e-6
+        return open_goals[self._choice(np.exp(-(c - lo) / tau))]
 
     # --- growth --------------------------------------------------------------------------
     def _heuristic(self, tree: Tree, k: int) -> np.ndarray:
-        """h (N,) of every node of ``tree`` toward its target (start tree -> goal k, goal tree -> p_0)."""
-        w = self.cost.rotation_weight
-        if tree is self.start:
-            return tree.distances(self.goals[k].T_mouth_food, w) + self.cost.goal_terms(self.goals[k])
-        return tree.distances(self.t_start, w)
+        """h (N,) of every node of ``tree`` toward its target (start tree -> goal k, goal tree -> p_0).
+        A node's h never changes: it is computed for the nodes added since the last call only."""
+        key = (id(tree), k if tree is self.start else -1)
+        h = self._h.get(key)
+        if h is None or len(h) < tree.n:
+            w = self.cost.rotation_weight
+            done = 0 if h is None else len(h)
+            part = Tree.distances_of(tree.pos[done:tree.n], tree.quat[done:tree.n],
+                                     self.goals[k].T_mouth_food if tree is self.start else self.t_start, w)
+            if tree is self.start:
+                part = part + self.cost.goal_terms(self.goals[k])
+            h = part if h is None else np.concatenate([h, part])
+            self._h[key] = h
+        return h
 
     def _select(self, tree: Tree, k: int, target: np.ndarray) -> int:
         """Among the k nearest nodes to target, pick by the quality m_q (Eq. 16)."""
@@ -149,13 +179,13 @@ class HBiRRT:
         if c_max - c_star <= 1e-12:
             return int(near[np.argmin(d[near])])
         mq = np.clip(1.0 - (c[near] - c_star) / (c_max - c_star), self.params.rrt_quality_floor, 1.0)
-        return int(near[self.rng.choice(len(near), p=mq / mq.sum())])
+        return int(near[self._choice(mq)])
 
     def _steer(self, t_from: np.ndarray, t_to: np.ndarray) -> tuple[np.ndarray, bool]:
         d = self.cost.distance(t_from, t_to)
         if d <= self.params.rrt_step:
             return t_to, True
-        return interpolate_poses(t_from, t_to, [self.params.rrt_step / d])[0], False
+        return interpolate_pose(t_from, t_to, self.params.rrt_step / d), False
 
     def _add_edge(self, tree: Tree, i: int, t_new, q_new=None) -> int | None:
         ok, q = self.check.edge(tree.T[i], tree.q[i], t_new, q_new)
