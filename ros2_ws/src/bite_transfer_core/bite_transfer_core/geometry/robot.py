@@ -111,7 +111,7 @@ class PandaFork:
         # random restarts for ik(): a fixed bank, so a call's result never depends on history
         self._restart_bank = np.random.default_rng(0).uniform(self.lower, self.upper, (64, 7))
         self._meshes: dict[str, trimesh.Trimesh] | None = None
-        self._q_set: np.ndarray | None = None
+        self._q_set: list[float] | None = None  # the joints set_q last set
 
     # --- lifecycle ----------------------------------------------------------------------
     def close(self) -> None:
@@ -143,14 +143,16 @@ class PandaFork:
         return q
 
     def set_q(self, q) -> None:
-        """Set the client's arm joints to q (7,) [rad] (skipped when unchanged)."""
-        q = np.asarray(q, dtype=float)
-        if self._q_set is not None and q.shape == (7,) and (q == self._q_set).all():
+        """Set the client's arm joints to q (7,) [rad] (skipped when unchanged).  In plain floats:
+        FK, IK and the comfort casts call it thousands of times a plan."""
+        arr = np.asarray(q, dtype=float)
+        v = arr.reshape(-1).tolist()
+        if v == self._q_set:  # (a NaN is never equal: it is refused below)
             return
-        q = self._check_q(q)
-        p.resetJointStatesMultiDof(self.body, self._joint_idx, [[float(x)] for x in q],
-                                   physicsClientId=self.client)
-        self._q_set = q.copy()
+        if len(v) != 7 or not all(math.isfinite(x) for x in v):
+            raise ValueError(f"q: need 7 finite joint values, got shape {arr.shape}")
+        p.resetJointStatesMultiDof(self.body, self._joint_idx, [[x] for x in v], physicsClientId=self.client)
+        self._q_set = v
 
     def _hand_pose(self) -> np.ndarray:
         st = p.getLinkState(self.body, self._hand_idx, computeForwardKinematics=1,
