@@ -58,16 +58,23 @@ def volume_outside_triangles(triangles, T_mouth_food) -> np.ndarray:
     z0, z1, z2 = z[..., 0], z[..., 1], z[..., 2]
     full = x0 * (y1 * z2 - z1 * y2) + y0 * (z1 * x2 - x1 * z2) + z0 * (x1 * y2 - y1 * x2)
     vol6 = np.where(npos == 3, full, 0.0)
-    corners = ((x0, y0, z0), (x1, y1, z1), (x2, y2, z2))
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # the triangles that the plane cuts, gathered by index (a batch's few): each gets its one term,
+    # in place, so the sum over the triangles is the one the full (B, F) form made
+    b_idx, f_idx = np.nonzero(one_pos | two_pos)
+    if b_idx.size:
+        xs, ys, zs, ps = x[b_idx, f_idx], y[b_idx, f_idx], z[b_idx, f_idx], pos[b_idx, f_idx]  # (N, 3)
+        lone_out = one_pos[b_idx, f_idx]
         for i in range(3):
-            (ax, ay, az), (bx, by, bz), (cx, cy, cz) = corners[i], corners[(i + 1) % 3], corners[(i + 2) % 3]
-            m1 = one_pos & pos[..., i]       # lone corner i is the only one outside
-            m2 = two_pos & ~pos[..., i]      # lone corner i is the only one inside
-            m = m1 | m2
-            if not m.any():
+            j, k = (i + 1) % 3, (i + 2) % 3
+            m1 = lone_out & ps[:, i]        # lone corner i is the only one outside
+            m2 = ~lone_out & ~ps[:, i]      # lone corner i is the only one inside
+            sel = np.flatnonzero(m1 | m2)
+            if not sel.size:
                 continue
-            s1 = az / (az - bz)
+            ax, ay, az = xs[sel, i], ys[sel, i], zs[sel, i]
+            bx, by, bz = xs[sel, j], ys[sel, j], zs[sel, j]
+            cx, cy, cz = xs[sel, k], ys[sel, k], zs[sel, k]
+            s1 = az / (az - bz)  # the lone corner and the other two lie on opposite sides: no 0
             s2 = az / (az - cz)
             q1x, q1y = ax + s1 * (bx - ax), ay + s1 * (by - ay)
             q2x, q2y = ax + s2 * (cx - ax), ay + s2 * (cy - ay)
@@ -75,7 +82,7 @@ def volume_outside_triangles(triangles, T_mouth_food) -> np.ndarray:
             one = az * cross_q                                            # det(p0, q1, q2)
             two = (q1x * (by * cz - bz * cy) + q1y * (bz * cx - bx * cz)  # det(q1, p1, p2)
                    - cz * cross_q)                                        # + det(q1, p2, q2)
-            vol6 = vol6 + np.where(m1, one, np.where(m2, two, 0.0))
+            vol6[b_idx[sel], f_idx[sel]] = np.where(m1[sel], one, two)
     v = vol6.sum(axis=-1) / 6.0
     return v[0] if single else v
 
