@@ -337,14 +337,9 @@ def interpolate_pose(t_a: np.ndarray, t_b: np.ndarray, s: float) -> np.ndarray:
     """One pose (4, 4) at fraction ``s`` between t_a and t_b (``interpolate_poses`` for a single
     fraction, in plain floats: the planner's steering)."""
     t_a, t_b = np.asarray(t_a, float), np.asarray(t_b, float)
-    qa = _matrix_to_quat_single(t_a[:3, :3]).tolist()
-    qb, theta, sin_t = _slerp_weights(qa, _matrix_to_quat_single(t_b[:3, :3]).tolist())
-    if sin_t < 1e-6:
-        w0, w1 = 1.0 - s, s
-    else:
-        w0, w1 = math.sin((1.0 - s) * theta) / sin_t, math.sin(s * theta) / sin_t
     out = np.eye(4)
-    out[:3, :3] = _quat_to_matrix_single(np.array([w0 * a + w1 * b for a, b in zip(qa, qb)]))
+    out[:3, :3] = _quat_to_matrix_single(_slerp_single(_matrix_to_quat_single(t_a[:3, :3]),
+                                                       _matrix_to_quat_single(t_b[:3, :3]), s))
     out[:3, 3] = t_a[:3, 3] + s * (t_b[:3, 3] - t_a[:3, 3])
     return out
 
