@@ -191,21 +191,23 @@ class BiteExecution:
         end = self.follower.duration
         return min(1.0, self.follower.s / end) if end > 0 else 1.0
 
-    def tick(self, T_base_fork, T_base_mouth, dt: float, *, mouth_lost_for: float, watchdog_fault: bool,
+    def tick(self, T_base_fork, T_base_mouth, dt: float, *, mouth_lost_for: float, watchdog_fault: bool | str,
              watchdog_age: float, force: float, force_age: float, cancel: bool = False,
              mouth_jump: float = 0.0) -> Tick:
         """The command for this tick (see the module docstring for the checks, in this order):
         T_base_mouth is the latest detected mouth, ``mouth_lost_for`` [s] the time since it came
         (0 while it comes; inf when the tracker said "not detected"), ``mouth_jump`` [m] the
         largest step of the mouth between two messages since the last tick, ages [s] since the
-        last watchdog status and compensated force."""
+        last watchdog status and compensated force; ``watchdog_fault`` true, or the FAULT's message
+        (which the bite's message then repeats)."""
         lim = self.limits
         if self.outcome is not None:
             return Tick(ZERO.copy(), self.outcome, "", self._progress(), self.final_distance, "done")
         if cancel:
             return self._end(Outcome.CANCELED, "cancelled")
         if watchdog_fault:
-            return self._end(Outcome.ABORTED_WATCHDOG, "watchdog FAULT")
+            return self._end(Outcome.ABORTED_WATCHDOG, "watchdog FAULT" if watchdog_fault is True
+                             else f"watchdog FAULT: {watchdog_fault}")
         if not watchdog_age <= lim.watchdog_timeout:
             return self._end(Outcome.ABORTED_WATCHDOG, f"no watchdog status for {watchdog_age * 1e3:.0f} ms "
                                                        f"(limit {lim.watchdog_timeout * 1e3:.0f} ms)")

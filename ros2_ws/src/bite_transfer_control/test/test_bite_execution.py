@@ -88,6 +88,14 @@ def test_each_cause_stops_the_arm_on_that_tick(inputs, outcome):
     assert later.outcome == outcome and not np.any(later.twist)  # it stays stopped
 
 
+def test_a_watchdog_fault_names_its_cause():
+    plan = straight_plan()
+    execution = BiteExecution(check_plan(plan, M, plan[0], ExecutionLimits()), FollowerParams(), ExecutionLimits())
+    cause = "FT_STALE: last F/T reading 0.210 s old (limit 0.2 s)"
+    _, ticks = run(execution, plan[0].copy(), watchdog_fault=lambda k: cause if k > 10 else False)
+    assert ticks[-1].outcome == Outcome.ABORTED_WATCHDOG and ticks[-1].message == f"watchdog FAULT: {cause}"
+
+
 @pytest.mark.parametrize("change, words", [
     (lambda p: p[:0], "no waypoints"),
     (lambda p: np.where(np.arange(16).reshape(4, 4) == 3, np.nan, p), "plan.fork_poses"),

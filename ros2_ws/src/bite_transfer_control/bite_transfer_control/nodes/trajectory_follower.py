@@ -62,7 +62,7 @@ class TrajectoryFollowerNode(Node):
         self._mouth_hidden = False       # the latest /mouth_state said "not detected"
         self._mouth_jump = 0.0           # [m] largest mouth step between messages since the last tick
         self._stale_pending = False      # a tick found a stream stale once (see _stale)
-        self._watchdog = (False, -math.inf)  # (fault, monotonic time)
+        self._watchdog = (False, -math.inf, "")  # (fault, monotonic time, its message)
         self._force = (math.nan, -math.inf)
         self._active = None  # (goal_handle, BiteExecution, Future)
         self._last_tick = None
@@ -119,7 +119,8 @@ class TrajectoryFollowerNode(Node):
         age = self.get_clock().now().nanoseconds * 1e-9 - to_seconds(msg.header.stamp)
         for st in msg.status:
             if st.name == "watchdog":
-                self._watchdog = (st.level == DiagnosticStatus.ERROR, time.monotonic() - age)
+                self._watchdog = (st.level == DiagnosticStatus.ERROR, time.monotonic() - age,
+                                  st.message.replace("\n", "; "))
 
     def _on_force(self, data: bytes) -> None:
         """A compensated sample's bytes (core ros/cdr.py: no message objects at 500 Hz)."""
@@ -247,8 +248,9 @@ class TrajectoryFollowerNode(Node):
             lost_for = math.inf if hidden else now - self._mouth_seen
             jump, self._mouth_jump = self._mouth_jump, 0.0
             self._max_watchdog_age = max(self._max_watchdog_age, now - self._watchdog[1])
+            fault = (self._watchdog[2] or True) if self._watchdog[0] else False  # (its message names the cause)
             tick = execution.tick(fork, mouth, dt, mouth_lost_for=lost_for, mouth_jump=jump,
-                                  watchdog_fault=self._watchdog[0], watchdog_age=now - self._watchdog[1],
+                                  watchdog_fault=fault, watchdog_age=now - self._watchdog[1],
                                   force=self._force[0], force_age=now - self._force[1],
                                   cancel=goal_handle.is_cancel_requested)
         self._publish(tick.twist)
