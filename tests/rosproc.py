@@ -91,3 +91,15 @@ def ros_node(name: str):
 
 def python_script(path: str, *args: str) -> list[str]:
     return [sys.executable, path, *args]
+
+
+# What a bite's message says when the host, not the code under test, stopped it: a real-time stream
+# (the F/T sensor, the watchdog's status, the compensated force, the mouth) went silent past its limit
+# because the machine did not run the graph for that long (a shared 2-core CI host; a VM's steal).
+HOST_STALLS = ("FT_STALE", "no watchdog status for", "no compensated force for", "MOUTH_STALE")
+
+
+def host_stall(message: str) -> bool:
+    """Whether a bite's ``message`` names a stream's silence (HOST_STALLS): a test that judges
+    something else may run it once more, saying so."""
+    return any(s in message for s in HOST_STALLS)

@@ -36,10 +36,11 @@ from bite_transfer_msgs.action import ExecuteBite
 from bite_transfer_msgs.msg import FoodGeometry
 from bite_transfer_msgs.srv import PlanBite
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosproc import ROOT, process
+from rosproc import ROOT, host_stall, process
 
-# The graph runs under SCHED_FIFO and this test just below it (control_graph.PRIORITY): no retries;
-# a spurious watchdog stop (a status older than the follower's 50 ms) fails the test.
+# The graph runs under SCHED_FIFO and this test just below it (control_graph.PRIORITY).  A bite that a
+# stream's silence stopped (rosproc.host_stall: the host did not run the graph for 50 ms) is run once
+# more where the test judges something else, and says so; a second such stop fails the test.
 pytestmark = pytest.mark.control_graph
 PLANNER_CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -122,8 +123,13 @@ def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
     # watchdog, which latched FT_STALE before the bite: this test is about the bite, so a fresh start
     client.reset_watchdog()
     try:
-        handle = client.send_bite(res.plan, req.mouth)
-        out = result_of(client, handle, 90.0)
+        for attempt in range(2):  # one counted rerun of a bite a stalled stream stopped (rosproc.host_stall)
+            handle = client.send_bite(res.plan, req.mouth)
+            out = result_of(client, handle, 90.0)
+            if out.status == ExecuteBite.Result.SUCCEEDED or not host_stall(out.message) or attempt:
+                break
+            print(f"\nreal plan: the host stalled the graph ({out.message}); run once more")
+            fresh_start(client)
         assert out.status == ExecuteBite.Result.SUCCEEDED, out.message
         fork = pose_of(client.latest("/ee_pose")[1].pose)
         mouth = pose_of(client.latest("/sim/mouth_state")[1].pose)

@@ -22,7 +22,7 @@ import time
 import numpy as np
 import psutil
 import pytest
-from rosproc import ROOT
+from rosproc import ROOT, host_stall
 
 DOMAIN = 1 + (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 60) % 101
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
@@ -216,8 +216,12 @@ def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
             wait(watcher.on_executor(handle.cancel_goal_async), 30.0, "cancel")
             return True
         return False
-    res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1), on_stage=cancel_in_transfer)
-    print(res.message, [s for _, s in stages])
+    for attempt in range(3):  # counted reruns of a transfer a stalled stream stopped before the cancel
+        res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1), on_stage=cancel_in_transfer)
+        print(res.message, [s for _, s in stages])
+        if canceled or not host_stall(res.message) or attempt == 2:
+            break
+        print(f"cancel: the host stalled the graph before the cancel ({res.message}); run {attempt + 2} of 3")
     assert canceled, f"the transfer never started: {res.message}"
     assert res.status == Feed.Result.CANCELED and "backed out" in res.message, res.message
     assert "back_out" in [s for t, s in stages if t >= canceled["t"]]

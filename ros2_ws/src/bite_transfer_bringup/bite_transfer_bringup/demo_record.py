@@ -127,6 +127,7 @@ class DemoWatcher:
 
     def close(self) -> None:
         self.executor.shutdown()
+        self._thread.join(timeout=5.0)  # (its last _drain must end before the subscriptions go: InvalidHandle)
         for sub in (self._pose, self._force):
             sub.destroy()
         self.node.destroy_node()
