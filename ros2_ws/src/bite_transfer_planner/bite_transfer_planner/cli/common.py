@@ -30,6 +30,32 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png", default=None, help="write a picture of the result to this file")
 
 
+def add_engine_arguments(p: argparse.ArgumentParser, workers_default: int) -> None:
+    """--engine, --address and --workers: where the jobs run (engines.py)."""
+    p.add_argument("--workers", type=int, default=workers_default,
+                   help="parallel worker processes (local), or the CPUs of the Ray instance started here")
+    p.add_argument("--engine", default="local", choices=("local", "ray"),
+                   help="local processes (default), or Ray tasks (a task whose worker died runs again; "
+                        "README 'Scale-out on Ray')")
+    p.add_argument("--address", default=None,
+                   help="with --engine ray: an existing Ray cluster ('auto', HOST:PORT, ray://HOST:10001); "
+                        "default: a local instance on 127.0.0.1")
+    p.add_argument("--retries", type=int, default=1,
+                   help="with --engine ray: runs again of a job whose worker died or which raised; a job "
+                        "that fails every time is reported (status WORKER_LOST), not dropped")
+
+
+def engine_from_args(args):
+    """The engines.Engine of --engine/--workers/--address (ValueError naming the option)."""
+    from bite_transfer_planner.engines import Engine
+
+    if args.address is not None and args.engine != "ray":
+        raise ValueError("address: needs --engine ray")
+    if args.workers < 1:
+        raise ValueError(f"workers: must be at least 1, got {args.workers}")
+    return Engine(args.engine, args.workers, args.address, args.retries)
+
+
 def params_from_args(args):
     """PlannerParams with the CLI's --n and --k (None = Table II)."""
     from bite_transfer_planner.params import PlannerParams

@@ -17,7 +17,7 @@ import argparse
 import sys
 import time
 
-from bite_transfer_planner.cli.common import standalone
+from bite_transfer_planner.cli.common import add_engine_arguments, engine_from_args, standalone
 
 
 class ConstraintsVerb:
@@ -41,6 +41,7 @@ class ConstraintsVerb:
         tr.add_argument("--seed", type=int, default=0)
         tr.add_argument("--threads", type=int, default=2)
         tr.add_argument("--out", default=None, help="model file (default: the shipped models/constraint_mlp.pt)")
+        add_engine_arguments(tr, 1)  # where the training scenes are made
         ev = sub.add_parser("evaluate", help="holdout accuracy and sampling time/quality")
         ev.add_argument("--model", default=None)
         ev.add_argument("--samples", type=int, default=100_000)
@@ -53,7 +54,7 @@ class ConstraintsVerb:
         cp = sub.add_parser("compare", help="Table I: projection vs learned sampling, side by side with the paper")
         cp.add_argument("--trials", type=int, default=100)
         cp.add_argument("--seed", type=int, default=0, help="trial seed (the evaluate verb's trials)")
-        cp.add_argument("--workers", type=int, default=2)
+        add_engine_arguments(cp, 2)
         cp.add_argument("--out", required=True, help="folder for table1.md and table1.json")
         cp.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="a PlannerParams override for both samplers (repeatable)")
@@ -74,9 +75,11 @@ def train(args) -> int:
     t0 = time.perf_counter()
     if not 0.0 < args.holdout < 1.0:
         raise ValueError(f"holdout: must be in (0, 1), got {args.holdout}")
+    engine = engine_from_args(args)
     train_set = training.make_dataset(args.samples, args.seed, args.goals_per_scene, progress=True,
-                                     boundary_fraction=args.boundary_fraction)
-    hold = training.make_dataset(max(1, int(args.holdout * args.samples)), args.seed + 1, args.goals_per_scene)
+                                     boundary_fraction=args.boundary_fraction, engine=engine)
+    hold = training.make_dataset(max(1, int(args.holdout * args.samples)), args.seed + 1, args.goals_per_scene,
+                                 engine=engine)
     t_data = time.perf_counter() - t0
     print(f"data: {len(train_set)} samples from {train_set.meta['n_scenes']} scenes in {t_data:.1f} s, "
           f"{100 * train_set.positive_fraction:.2f} % constraint-satisfying ({100 * args.boundary_fraction:.0f} % "
@@ -156,14 +159,14 @@ def compare(args) -> int:
 
     if args.trials < 1:
         raise ValueError(f"trials: must be at least 1, got {args.trials}")
-    if args.workers < 1:
-        raise ValueError(f"workers: must be at least 1, got {args.workers}")
+    engine = engine_from_args(args)
     from bite_transfer_planner.params import PlannerParams
 
     params = parse_params(args.param) or PlannerParams()
     os.makedirs(args.out, exist_ok=True)
-    res = table1(make_trials(args.trials, args.seed), args.workers, params, progress=not args.no_progress)
-    res["parameters"] = {"trials": args.trials, "seed": args.seed, "workers": args.workers, "param": list(args.param)}
+    res = table1(make_trials(args.trials, args.seed), engine, params, progress=not args.no_progress)
+    res["parameters"] = {"trials": args.trials, "seed": args.seed, "workers": args.workers, "engine": args.engine,
+                         "param": list(args.param)}
     md = table1_markdown(res, params.n_clusters, params.n_samples)
     with open(os.path.join(args.out, "table1.md"), "w") as f:
         f.write(md)

@@ -15,7 +15,7 @@ import math
 import os
 import sys
 
-from bite_transfer_planner.cli.common import standalone, use_file_backend
+from bite_transfer_planner.cli.common import add_engine_arguments, engine_from_args, standalone, use_file_backend
 
 
 class EvaluateVerb:
@@ -37,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=int, default=500, help="random trials for Table III (0: skip the table)")
     p.add_argument("--out", default="eval_out", help="output folder (table.md, results.json, sweep.*)")
     p.add_argument("--seed", type=int, default=0, help="seed of the trial generator")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes")
+    add_engine_arguments(p, os.cpu_count() or 1)
     p.add_argument("--regimes", default=",".join(DEFAULT_REGIMES),
                    help=f"comma-separated regimes for the table: {', '.join(REGIMES)}")
     p.add_argument("--timeout", type=float, default=None, help="[s] planning budget per plan (default rrt_timeout)")
@@ -102,8 +102,7 @@ def run(args) -> int:
     unknown = [n for n in names if n not in REGIMES]
     if unknown or not names:
         raise ValueError(f"regimes: unknown {unknown or names!r}, expected some of {', '.join(REGIMES)}")
-    if args.workers < 1:
-        raise ValueError(f"workers: must be at least 1, got {args.workers}")
+    engine = engine_from_args(args)
     if args.trials < 0 or args.sweep_trials < 0:
         raise ValueError("trials/sweep-trials: must be non-negative")
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
@@ -121,7 +120,7 @@ def run(args) -> int:
     status = 0
     interrupted = False
     if args.trials > 0:
-        res = evaluate_table(make_trials(args.trials, args.seed), regimes, args.workers, params=params,
+        res = evaluate_table(make_trials(args.trials, args.seed), regimes, engine, params=params,
                              timeout=args.timeout, progress=progress)
         res["parameters"] = params_text
         md = table_markdown(res["summary"], regimes, res["shape_checks"], res.get("paired"))
@@ -130,15 +129,16 @@ def run(args) -> int:
         write_json(os.path.join(args.out, "results.json"), res)
         print(md)
         tm = res["timing"]
-        print(f"{tm['plans']} plans in {tm['wall_s']:.1f} s with {args.workers} workers "
+        print(f"{tm['plans']} plans in {tm['wall_s']:.1f} s with {args.workers} workers on {args.engine} "
               f"({tm['plans_per_s']:.2f} plans/s, {tm['trials_per_s']:.3f} trials/s); "
               f"wrote {args.out}/table.md and results.json")
         interrupted |= res["interrupted"]
+        report_lost(res["records"])
         if res["summary"]["n_complete"] == 0:
             print("bite-transfer evaluate: no trial had every regime succeed", file=sys.stderr)
             status = 1
     if args.sweep and not interrupted and args.sweep_trials > 0:
-        sw = evaluate_sweep(make_trials(args.sweep_trials, args.seed), *grid, args.workers, params=params,
+        sw = evaluate_sweep(make_trials(args.sweep_trials, args.seed), *grid, engine, params=params,
                             timeout=args.timeout, progress=progress)
         sw["parameters"] = params_text
         write_json(os.path.join(args.out, "sweep.json"), sw)
@@ -152,6 +152,7 @@ def run(args) -> int:
             print(f"  {pt['label']:28s} comfort {c if c is None else round(c, 3)}  "
                   f"efficiency {e if e is None else round(e, 3)}  ({pt['n_success']} ok)")
         interrupted |= sw["interrupted"]
+        report_lost(sw["records"])
         if sw["summary"]["n_complete"] == 0:
             status = 1
     if args.fixed_vs_ce and not interrupted:
@@ -169,6 +170,17 @@ def run(args) -> int:
         print("bite-transfer evaluate: interrupted; partial results written", file=sys.stderr)
         return 130
     return status
+
+
+def report_lost(records: list[dict]) -> None:
+    """Say on stderr which plans never came back from the engine (status WORKER_LOST)."""
+    from bite_transfer_planner.evaluation.runner import LOST_STATUS
+
+    lost = [r for r in records if r["status"] == LOST_STATUS]
+    if lost:
+        which = ", ".join(f"trial {r['trial']} {r['regime']}" for r in lost[:10])
+        print(f"bite-transfer evaluate: {len(lost)} plans lost (their worker died or failed on every attempt; "
+              f"status {LOST_STATUS} in the JSON): {which}{' ...' if len(lost) > 10 else ''}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -52,8 +52,10 @@ the normalised statistics; raw means are over each regime's own successful plans
 the normalised numbers therefore depend on which regimes were run together (``--regimes``).
 The sweep normalises the same way over all its weight settings (grid, Table II, distance).
 
-Parallelism: a spawn-context multiprocessing pool; each worker process builds one BitePlanner
-(one pybullet client) in its initializer and reuses it for all its plans; one job is one
-(trial, regime) plan.  Progress is a tqdm bar on stderr.  Ctrl-C stops the pool, writes what
+Parallelism (engines.py): a spawn-context multiprocessing pool (``--engine local``, the default)
+or Ray tasks (``--engine ray``); each worker process builds one BitePlanner (one pybullet
+client) and reuses it for all its plans; one job is one (trial, regime) plan, and the results do
+not depend on the engine.  A plan whose Ray worker died on every attempt is kept as a record of
+status WORKER_LOST.  Progress is a tqdm bar on stderr.  Ctrl-C stops the engine, writes what
 finished (marked ``"interrupted": true``) and exits with 130.
 """

@@ -1,21 +1,34 @@
 """Running (trial, regime) plans: one plan as a JSON-ready record of raw costs
-(:func:`run_plan`), and many of them in a spawn-context process pool whose workers each hold
-one BitePlanner (:func:`run_jobs`; Ctrl-C stops the pool and returns what finished).
+(:func:`run_plan`), and many of them on an engine (engines.py: local processes or Ray tasks)
+whose worker processes each hold one BitePlanner (:func:`run_jobs`; Ctrl-C stops it and returns
+what finished).
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-import os
-import signal
-import sys
 import time
 
 import numpy as np
 
 from bite_transfer_planner.evaluation.stats import METRICS, MOTION_METRICS
 from bite_transfer_planner.evaluation.trials import Regime, Trial, build_trial_scene
+
+LOST_STATUS = "WORKER_LOST"  # a record's status when its job's worker died (or it raised) every attempt
+
+
+def plan_record(trial: Trial, regime: Regime, status: str = "ERROR", message: str = "") -> dict:
+    """The record of (trial, regime) before it is planned: every figure None."""
+    return {"trial": trial.index, "regime": regime.name, "method": regime.method, "status": status,
+            "message": message, "plan_time": None, "comfort_path": None, "comfort_goal": None,
+            "efficiency": None, "distance_cost": None, "total_cost": None, "n_waypoints": None,
+            "comfort_length": None, "comfort_time": None, "comfort_samples": None,
+            "goals": None, "reached": None, **{k: None for k in MOTION_METRICS}}
+
+
+def lost_plan(job, lost) -> dict:
+    """The record of a (trial, regime, ...) job that never came back (engines.Lost)."""
+    return plan_record(job[0], job[1], LOST_STATUS, f"not planned: {lost.message} ({lost.attempts} attempts)")
 
 
 def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float | None = None) -> dict:
@@ -26,11 +39,7 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
     from bite_transfer_planner.evaluation.path_comfort import path_comfort
     from bite_transfer_planner.pipeline import Status
 
-    rec = {"trial": trial.index, "regime": regime.name, "method": regime.method, "status": "ERROR",
-           "message": "", "plan_time": None, "comfort_path": None, "comfort_goal": None,
-           "efficiency": None, "distance_cost": None, "total_cost": None, "n_waypoints": None,
-           "comfort_length": None, "comfort_time": None, "comfort_samples": None,
-           "goals": None, "reached": None, **{k: None for k in MOTION_METRICS}}
+    rec = plan_record(trial, regime)
     t0 = time.perf_counter()
     scene = None
     try:
@@ -63,75 +72,29 @@ def run_plan(planner, trial: Trial, regime: Regime, params=None, timeout: float 
     return rec
 
 
-_PLANNER = None
-WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-def _init_worker() -> None:
-    global _PLANNER
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+def run_jobs(jobs: list, workers, desc: str = "plans", progress: bool = True,
+             fn=run_plan, sort_key=None, lost=lost_plan) -> tuple[list[dict], bool]:
+    """Run jobs as ``fn(planner, *job)`` (default :func:`run_plan` of (trial, regime, params,
+    timeout)) on ``workers`` (an int: local processes; or an engines.Engine), each worker process
+    holding one BitePlanner (``fn`` must be a module-level function); (records, interrupted).
+    A job that never came back is ``lost(job, engines.Lost)`` (status LOST_STATUS), not dropped.
+    Records are sorted by ``sort_key`` (default: trial, then regime)."""
+    from bite_transfer_planner.engines import Engine, Lost, Progress, run
     from bite_transfer_planner.pipeline import BitePlanner
 
-    _PLANNER = BitePlanner()
-
-
-def _worker(item) -> dict:
-    fn, job = item
-    return fn(_PLANNER, *job)
-
-
-def run_jobs(jobs: list, workers: int, desc: str = "plans", progress: bool = True,
-             fn=run_plan, sort_key=None) -> tuple[list[dict], bool]:
-    """Run jobs as ``fn(planner, *job)`` (default :func:`run_plan` of (trial, regime, params,
-    timeout)); (records, interrupted).  ``workers`` <= 1 runs in this process; otherwise a spawn
-    pool whose workers each hold one BitePlanner (``fn`` must be a module-level function).
-    Records are sorted by ``sort_key`` (default: trial, then regime)."""
-    from tqdm import tqdm
-
-    records: list[dict] = []
-    interrupted = False
-    bar = tqdm(total=len(jobs), desc=desc, unit="plan", file=sys.stderr, disable=not progress,
-               dynamic_ncols=True)
-    try:
-        if workers <= 1 or len(jobs) <= 1:
-            from bite_transfer_planner.pipeline import BitePlanner
-
-            with BitePlanner() as planner:
-                try:
-                    for job in jobs:
-                        records.append(fn(planner, *job))
-                        bar.update(1)
-                except KeyboardInterrupt:
-                    interrupted = True
-        else:
-            ctx = mp.get_context("spawn")
-            # One BLAS/OpenMP thread per worker: the workers fill the cores, and idle BLAS threads
-            # spinning beside another worker made the learned sampler's small matmuls 8x slower.
-            saved = {k: os.environ.get(k) for k in WORKER_THREADS}
-            os.environ.update(WORKER_THREADS)
-            try:
-                pool = ctx.Pool(min(workers, len(jobs)), initializer=_init_worker)
-            finally:
-                for k, v in saved.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
-            try:
-                for rec in pool.imap_unordered(_worker, [(fn, job) for job in jobs], chunksize=1):
-                    records.append(rec)
-                    bar.update(1)
-                pool.close()
-            except KeyboardInterrupt:
-                interrupted = True
-                pool.terminate()
-            except BaseException:
-                pool.terminate()
-                raise
-            finally:
-                pool.join()
-    finally:
-        bar.close()
+    engine = workers if isinstance(workers, Engine) else Engine("local", int(workers))
+    state = Progress()
+    records = []
+    for i, out in run(fn, jobs, engine, setup=BitePlanner, desc=desc, unit="plan", progress=progress,
+                      state=state):
+        records.append(lost(jobs[i], out) if isinstance(out, Lost) else out)
     records.sort(key=sort_key or (lambda r: (r["trial"], r["regime"])))
-    return records, interrupted
+    return records, state.interrupted
 
+
+def engine_info(workers) -> dict:
+    """The "timing" entries that say where the jobs ran."""
+    from bite_transfer_planner.engines import Engine
+
+    engine = workers if isinstance(workers, Engine) else Engine("local", int(workers))
+    return {"workers": engine.workers, "engine": engine.name, "address": engine.address}

@@ -44,9 +44,10 @@ def sweep_regimes(n_comfort: int, n_efficiency: int) -> list[Regime]:
     return out
 
 
-def evaluate_sweep(trials: list[Trial], n_comfort: int, n_efficiency: int, workers: int, params=None,
+def evaluate_sweep(trials: list[Trial], n_comfort: int, n_efficiency: int, workers, params=None,
                    timeout: float | None = None, progress: bool = True) -> dict:
-    """The trade-off over a grid of weights: per weight setting the normalised means (sweep.json)."""
+    """The trade-off over a grid of weights: per weight setting the normalised means (sweep.json).
+    ``workers``: local processes (an int) or an engines.Engine."""
     regimes = sweep_regimes(n_comfort, n_efficiency)
     t0 = time.perf_counter()
     jobs = [(t, r, params, timeout) for t in trials for r in regimes]

@@ -9,7 +9,7 @@ import time
 
 from bite_transfer_planner.evaluation.motion import FACE_RADIUS
 from bite_transfer_planner.evaluation.path_comfort import FORK_STEP, JOINT_STEP
-from bite_transfer_planner.evaluation.runner import run_jobs
+from bite_transfer_planner.evaluation.runner import engine_info, run_jobs
 from bite_transfer_planner.evaluation.stats import (
     COMFORT_METRICS,
     METRIC_TITLES,
@@ -119,9 +119,10 @@ def write_json(path: str, obj) -> None:
         json.dump(obj, f, indent=1, allow_nan=False)
 
 
-def evaluate_table(trials: list[Trial], regimes: list[Regime], workers: int, params=None,
+def evaluate_table(trials: list[Trial], regimes: list[Regime], workers, params=None,
                    timeout: float | None = None, progress: bool = True) -> dict:
-    """Run every regime on every trial; the results.json content (records, summary, ...)."""
+    """Run every regime on every trial; the results.json content (records, summary, ...).
+    ``workers``: local processes (an int) or an engines.Engine."""
     t0 = time.perf_counter()
     jobs = [(t, r, params, timeout) for t in trials for r in regimes]
     records, interrupted = run_jobs(jobs, workers, "Table III", progress)
@@ -135,5 +136,5 @@ def evaluate_table(trials: list[Trial], regimes: list[Regime], workers: int, par
             "shape_checks": shape_checks(summary), "paper_table_iii": PAPER_TABLE_III, "paired": paired,
             "interrupted": interrupted,
             "timing": {"wall_s": wall, "plans": len(records), "plans_per_s": len(records) / wall if wall else None,
-                       "trials_per_s": done / wall if wall else None, "workers": workers}}
+                       "trials_per_s": done / wall if wall else None, **engine_info(workers)}}
 

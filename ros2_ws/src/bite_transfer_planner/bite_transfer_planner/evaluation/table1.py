@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from bite_transfer_planner.evaluation.runner import run_jobs
+from bite_transfer_planner.evaluation.runner import LOST_STATUS, engine_info, run_jobs
 from bite_transfer_planner.evaluation.stats import describe
 from bite_transfer_planner.evaluation.trials import TABLE_II, Trial, build_trial_scene
 
@@ -43,6 +43,20 @@ N_LABEL = 2048   # fresh D_g draws per trial for the label accuracy
 N_EXACT = 20     # accepted goals per trial given the exact check
 
 
+def compare_record(trial: Trial, sampler: str, status: str = "ERROR", message: str = "") -> dict:
+    """The record of (trial, sampler) before it is planned: every figure None."""
+    return {"trial": trial.index, "food_type": trial.food_type, "sampler": sampler, "status": status,
+            "message": message, "sampling_ms": None, "n_candidates": None, "n_samples": None, "survivors": None,
+            "clusters": None, "comfort": None, "efficiency": None, "total_cost": None, "plan_time": None,
+            "label_pos": None, "label_neg": None, "label_balanced": None, "label_feasible_fraction": None,
+            "precision": None, "exact_precision": None}
+
+
+def lost_compare(job, lost) -> dict:
+    """The record of a (trial, sampler, ...) job that never came back (engines.Lost)."""
+    return compare_record(job[0], job[1], LOST_STATUS, f"not run: {lost.message} ({lost.attempts} attempts)")
+
+
 def compare_trial(planner, trial: Trial, sampler: str, params=None, n_label: int = N_LABEL,
                   n_exact: int = N_EXACT) -> dict:
     """One (trial, sampler) record of Table I (see the module docstring); None where it failed."""
@@ -53,11 +67,7 @@ def compare_trial(planner, trial: Trial, sampler: str, params=None, n_label: int
     from bite_transfer_planner.params import PlannerParams
 
     params = dataclasses.replace(params or PlannerParams(), sampler=sampler)
-    rec = {"trial": trial.index, "food_type": trial.food_type, "sampler": sampler, "status": "ERROR",
-           "message": "", "sampling_ms": None, "n_candidates": None, "n_samples": None, "survivors": None,
-           "clusters": None, "comfort": None, "efficiency": None, "total_cost": None, "plan_time": None,
-           "label_pos": None, "label_neg": None, "label_balanced": None, "label_feasible_fraction": None,
-           "precision": None, "exact_precision": None}
+    rec = compare_record(trial, sampler)
     scene = None
     t0 = time.perf_counter()
     try:
@@ -121,15 +131,16 @@ def summarise(records: list[dict]) -> dict:
     return out
 
 
-def table1(trials: list[Trial], workers: int, params=None, progress: bool = True) -> dict:
-    """Both samplers on every trial; the table1.json content."""
+def table1(trials: list[Trial], workers, params=None, progress: bool = True) -> dict:
+    """Both samplers on every trial; the table1.json content.
+    ``workers``: local processes (an int) or an engines.Engine."""
     t0 = time.perf_counter()
     jobs = [(t, s, params) for t in trials for s in SAMPLERS]
     records, interrupted = run_jobs(jobs, workers, "Table I", progress, fn=compare_trial,
-                                    sort_key=lambda r: (r["trial"], r["sampler"]))
+                                    sort_key=lambda r: (r["trial"], r["sampler"]), lost=lost_compare)
     summary = summarise(records)
     res = {"summary": summary, "records": records, "paper_table_i": PAPER_TABLE_I, "interrupted": interrupted,
-           "timing": {"wall_s": time.perf_counter() - t0, "plans": len(records), "workers": workers}}
+           "timing": {"wall_s": time.perf_counter() - t0, "plans": len(records), **engine_info(workers)}}
     for s in SAMPLERS:   # the contract keys, at the top of each sampler's entry
         st = summary[s]
         res[s] = {"sampling_ms": st["sampling_ms_median"], "survivors": st["survivors_median"],

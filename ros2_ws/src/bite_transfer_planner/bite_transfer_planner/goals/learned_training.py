@@ -111,9 +111,12 @@ def perturb(T_mouth_food: np.ndarray, rng: np.random.Generator, step=BOUNDARY_ST
     return t
 
 
+SCENES_PER_JOB = 8  # scenes of one engine job (a Ray task): about a second of work
+
+
 def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: PlannerParams | None = None,
                  extra_rotation_deg: float = EXTRA_ROTATION_DEG, progress: bool = False,
-                 boundary_fraction: float = 0.0) -> Dataset:
+                 boundary_fraction: float = 0.0, engine=None) -> Dataset:
     """``n`` labelled (features, label) samples from ceil(n / goals_per_scene) random scenes
     (:func:`random_scene`); goals from each scene's GoalDistribution, labels from
     ``scene.goal_batch_check`` (the ground truth: projection C0 + C1 fork/hand + C2).
@@ -121,7 +124,13 @@ def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: Pla
     ``boundary_fraction``: this share of each scene's samples are :func:`perturb`-ed copies of
     its feasible D_g draws (hard examples near the constraint boundary, where the accepted
     goals' false positives come from); 0 (the default, and any holdout): D_g draws only, so
-    accuracies are those the sampler sees."""
+    accuracies are those the sampler sees.
+
+    ``engine`` (engines.Engine; default: this process): where blocks of SCENES_PER_JOB scenes
+    are made.  Each scene draws from its own seed (SeedSequence(seed).spawn), so the dataset is
+    the same on every engine; a block lost on every attempt raises RuntimeError naming it."""
+    from bite_transfer_planner.engines import Lost, Progress, run
+
     if not 0.0 <= boundary_fraction < 1.0:
         raise ValueError(f"boundary_fraction: must be in [0, 1), got {boundary_fraction!r}")
     if int(n) != n or n <= 0:
@@ -131,19 +140,37 @@ def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: Pla
     n, per = int(n), int(goals_per_scene)
     n_scenes = -(-n // per)
     seeds = np.random.SeedSequence(seed).spawn(n_scenes)
+    sizes = [min(per, n - k * per) for k in range(n_scenes)]
     X = np.empty((n, N_FEATURES), dtype=np.float32)
     y = np.empty(n, dtype=bool)
     groups = np.empty(n, dtype=np.int64)
-    it = range(n_scenes)
-    if progress:
-        from tqdm import tqdm
+    jobs = [(k, seeds[k:k + SCENES_PER_JOB], sizes[k:k + SCENES_PER_JOB], params, extra_rotation_deg,
+             boundary_fraction) for k in range(0, n_scenes, SCENES_PER_JOB)]
+    state = Progress()
+    for i, out in run(_scene_block, jobs, engine, desc=f"scenes (blocks of {SCENES_PER_JOB})", unit="block",
+                      progress=progress, state=state):
+        first = jobs[i][0]
+        if isinstance(out, Lost):
+            raise RuntimeError(f"dataset: scenes {first}-{first + len(jobs[i][1]) - 1} not made: {out.message}")
+        pos = first * per
+        Xb, yb = out
+        X[pos:pos + len(yb)] = Xb
+        y[pos:pos + len(yb)] = yb
+        groups[pos:pos + len(yb)] = np.repeat(np.arange(first, first + len(jobs[i][2])), jobs[i][2])
+    if state.interrupted:
+        raise KeyboardInterrupt
+    meta = {"seed": int(seed), "goals_per_scene": per, "n_scenes": n_scenes,
+            "extra_rotation_deg": float(extra_rotation_deg), "boundary_fraction": float(boundary_fraction)}
+    return Dataset(X, y, groups, meta)
 
-        it = tqdm(it, desc="scenes", unit="scene", file=sys.stderr)
-    pos = 0
-    for k in it:
-        rng = np.random.default_rng(seeds[k])
+
+def _scene_block(_context, first: int, seeds, sizes, params, extra_rotation_deg: float,
+                 boundary_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """(X (m, N_FEATURES) float32, y (m,) bool) of the scenes first, first + 1, ... (one engine job)."""
+    Xs, ys = [], []
+    for seq, m in zip(seeds, sizes):
+        rng = np.random.default_rng(seq)
         scene = random_scene(rng, params, extra_rotation_deg)
-        m = min(per, n - pos)
         dist = GoalDistribution.from_params(scene.params, scene.food.extents)
         label = scene.goal_batch_check
         m_near = int(round(boundary_fraction * m))
@@ -155,13 +182,9 @@ def make_dataset(n: int, seed: int = 0, goals_per_scene: int = 2048, params: Pla
             goals = np.concatenate([goals, near])
             ok = np.concatenate([ok, label(scene.mouth, scene.food.vertices, scene.food.edges, near)])
         pts = food_points(scene.food, scene.T_fork_food)
-        X[pos:pos + m] = features(scene_features(scene.mouth, scene.food, scene.T_fork_food), goals, pts)
-        y[pos:pos + m] = ok
-        groups[pos:pos + m] = k
-        pos += m
-    meta = {"seed": int(seed), "goals_per_scene": per, "n_scenes": n_scenes,
-            "extra_rotation_deg": float(extra_rotation_deg), "boundary_fraction": float(boundary_fraction)}
-    return Dataset(X, y, groups, meta)
+        Xs.append(features(scene_features(scene.mouth, scene.food, scene.T_fork_food), goals, pts))
+        ys.append(ok)
+    return np.concatenate(Xs).astype(np.float32, copy=False), np.concatenate(ys)
 
 
 # ----------------------------------------------------------------------------- training
