@@ -12,8 +12,10 @@ trials="${1:-20}"
 rounds="${2:-2}"
 workers="${3:-2}"
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+set +u  # (env.sh and the ROS setup scripts it sources read unset variables)
 # shellcheck disable=SC1091
-source "$root/env.sh" >/dev/null 2>&1
+source "$root/env.sh" >/dev/null
+set -u
 out="$(mktemp -d "${TMPDIR:-/tmp}/bench_engines.XXXXXX")"
 trap 'rm -rf "$out"' EXIT
 echo "bench_engines: $trials trials x the default regimes, $workers workers, $rounds rounds; $(nproc) cores"

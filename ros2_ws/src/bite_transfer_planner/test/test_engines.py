@@ -104,6 +104,22 @@ def test_ray_gives_the_local_engine_s_results(local_run, tmp_path):
     assert sum(r["status"] == "SUCCESS" for r in ray_records.values()) >= 4
 
 
+@needs_netns
+def test_the_dataset_generator_on_ray_makes_the_same_dataset(tmp_path):
+    script = ("import sys, numpy as np\n"
+              "from bite_transfer_planner.engines import Engine\n"
+              "from bite_transfer_planner.goals.learned_training import make_dataset\n"
+              "d = make_dataset(900, 3, 100, boundary_fraction=0.5, engine=Engine('ray', 2))\n"
+              "np.savez(sys.argv[1], X=d.X, y=d.y, groups=d.groups)\n")
+    path = tmp_path / "ray_dataset.npz"
+    proc = subprocess.run(in_netns([sys.executable, "-c", script, str(path)]), capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ray_set, local = np.load(path), make_dataset(900, 3, 100, boundary_fraction=0.5)
+    assert np.array_equal(ray_set["X"], local.X) and np.array_equal(ray_set["y"], local.y)
+    assert np.array_equal(ray_set["groups"], local.groups)
+
+
 def _kill_one_busy_worker(proc: subprocess.Popen, after: float = 1.0, timeout: float = 240.0) -> int | None:
     """SIGKILL one Ray worker ``after`` s into its first task (``ray::_call``: engines' task); its pid."""
     end = time.monotonic() + timeout
