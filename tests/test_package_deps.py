@@ -53,8 +53,12 @@ ROSDEP_KEYS = {
     "mcap": "python3-mcap-pip",  # PyPI mcap (Foxglove's MCAP reader/writer)
     "mediapipe": "python3-mediapipe-pip",
     "ompl": "python3-ompl-pip",  # PyPI ompl (OMPL 2.0 Python bindings)
+    "playwright": "python3-playwright-pip",  # PyPI playwright (the web app's browser test)
+    "ray": "python3-ray-pip",  # PyPI ray (engines.py's --engine ray)
     "rosbags": "python3-rosbags-pip",
+    "starlette": "python3-starlette-pip",  # the web app's server (Debian's python3-starlette is older)
     "torch": "python3-torch-pip",
+    "uvicorn": "python3-uvicorn-pip",
     # ROS 2 packages: the key is the package name
     **{name: name for name in (
         "action_msgs", "ament_index_python", "builtin_interfaces", "diagnostic_msgs",

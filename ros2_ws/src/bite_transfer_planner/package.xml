@@ -31,6 +31,8 @@
   <exec_depend>python3-fcl-pip</exec_depend>
   <exec_depend>python3-kmedoids-pip</exec_depend>
   <exec_depend>python3-torch-pip</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>   <!-- bench/dataset.py: the memory of the generator -->
+  <exec_depend>python3-ray-pip</exec_depend>   <!-- the ray engine only (engines.py) -->
   <exec_depend>python3-ompl-pip</exec_depend>   <!-- the benchmark's peer only (bench/peer_ompl.py) -->
 
   <test_depend>builtin_interfaces</test_depend>
