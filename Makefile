@@ -7,7 +7,7 @@ ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
 VENV := $(ROOT)/.venv
 PY := $(VENV)/bin/python
 ENV := source $(ROOT)/env.sh
-APT_PACKAGES := libusb-1.0-0 libgl1 libgomp1
+APT_PACKAGES := libusb-1.0-0 libgl1 libgomp1 chromium
 WS := $(ROOT)/ros2_ws
 WS_SOURCES := $(shell find $(WS)/src -name package.xml -o -name setup.py -o -name setup.cfg \
                 -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' \
@@ -20,7 +20,8 @@ BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
 setup: apt $(VENV)/.requirements.stamp $(WS)/install/.build.stamp $(VENV)/bin/bite-transfer
 
-# Debian packages (open3d needs libusb; OpenGL/OpenMP runtimes for open3d/torch).
+# Debian packages (open3d needs libusb; OpenGL/OpenMP runtimes for open3d/torch; chromium: the browser of
+# the web app's Playwright test).
 apt: $(VENV)/.apt.stamp
 $(VENV)/.apt.stamp:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \

@@ -87,8 +87,8 @@ def feeding_graph(tmp_path_factory):
 
     overrides = {"fake_hardware": {"head_motion_amplitude": [0.0, 0.0, 0.0], "head_motion_period": 0.0},
                  "food_perception": {"active": False, "passive_window": 1.5}}
-    graph = Graph(None, overrides=overrides, log_dir=str(tmp_path_factory.mktemp("feeding_logs")),
-                  kill_with_parent=False)
+    graph = Graph(None, exclude=["web_app"], overrides=overrides,
+                  log_dir=str(tmp_path_factory.mktemp("feeding_logs")), kill_with_parent=False)
     rclpy.init()
     watcher = None
     try:
@@ -158,6 +158,10 @@ def test_invalid_goal_and_a_failing_part(feeding_graph):
     assert res.status == Feed.Result.INVALID and "max_bites" in res.message
     res, _ = _run_goal(watcher, client, Feed.Goal(method="teleport"))
     assert res.status == Feed.Result.INVALID and "method" in res.message
+    bad = Feed.Goal()
+    bad.weights.beta_c = math.inf
+    res, _ = _run_goal(watcher, client, bad)
+    assert res.status == Feed.Result.INVALID and "weights.beta_c" in res.message, res.message
     # the food perception cannot find the food: its status and message end the goal
     cli = watcher.node.create_client(SetParameters, "/food_perception/set_parameters")
     assert cli.wait_for_service(timeout_sec=10.0)

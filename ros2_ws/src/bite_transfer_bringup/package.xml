@@ -25,6 +25,8 @@
   <exec_depend>python3-psutil</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-starlette-pip</exec_depend>   <!-- the web app (web/server.py) -->
+  <exec_depend>python3-uvicorn-pip</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
@@ -34,6 +36,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-playwright-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

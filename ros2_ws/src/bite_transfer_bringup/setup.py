@@ -9,9 +9,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", ["config/feeding_graph.yaml"]),
+        ("share/" + package_name + "/config", ["config/feeding_graph.yaml", "config/web_app.yaml"]),
         ("share/" + package_name + "/launch", ["launch/feeding.launch.py"]),
     ],
+    package_data={"bite_transfer_bringup.web": ["static/*"]},  # the page (web/static)
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="Bite Transfer Maintainers",
@@ -20,6 +21,9 @@ setup(
                 "packages), the default feeding graph and its launch file.",
     license="Apache-2.0",
     entry_points={
+        "console_scripts": [
+            "web_app = bite_transfer_bringup.nodes.web_app:main",
+        ],
         # The command's verbs; other packages register theirs in the same group.
         "bite_transfer.verbs": [
             "run = bite_transfer_bringup.verbs.run:RunVerb",

@@ -45,12 +45,15 @@ def run_demo(out: str, overrides: dict, max_bites: int, method: str, graph_file:
     from bite_transfer_msgs.action import Feed
     from rclpy.action import ActionClient
 
+    from bite_transfer_bringup.graph import default_graph_path, parse_graph
     from bite_transfer_bringup.supervisor import Graph, format_states
 
     os.makedirs(out, exist_ok=True)
     log_dir = os.path.join(out, "logs")
     t_start = time.monotonic()
-    graph = Graph(graph_file, overrides=overrides, log_dir=log_dir)
+    # (the web app stays out: the demo's figures are the graph's, measured as before it existed)
+    names = {n.name for n in parse_graph(graph_file or default_graph_path()).nodes}
+    graph = Graph(graph_file, exclude=[n for n in ("web_app",) if n in names], overrides=overrides, log_dir=log_dir)
     say(f"== bringing up the feeding graph ({len(graph.spec.nodes)} nodes; logs in {log_dir})")
     rclpy.init()
     watcher = None

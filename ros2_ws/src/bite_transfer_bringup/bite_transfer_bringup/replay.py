@@ -109,7 +109,8 @@ def record_case(name: str, out_dir: str, log_root: str) -> dict:
     os.makedirs(case_dir, exist_ok=True)
     bag_dir = os.path.join(case_dir, "bag")
     overrides = _merge(GRAPH_SETTINGS, NODE_SETTINGS, {"fake_hardware": CASES[name]})
-    graph = Graph(None, overrides=overrides, log_dir=os.path.join(log_root, name), kill_with_parent=False)
+    graph = Graph(None, exclude=["web_app"], overrides=overrides, log_dir=os.path.join(log_root, name),
+                  kill_with_parent=False)
     rclpy.init()
     spin = None
     try:

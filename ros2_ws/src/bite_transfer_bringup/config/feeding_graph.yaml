@@ -96,3 +96,11 @@ nodes:
     package: bite_transfer_control
     executable: feeding_coordinator
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/feeding_coordinator.yaml"]
+
+  # the page for the person and their caregiver: http://127.0.0.1:8080/ (web_app.yaml: host, port, token);
+  # the demo, the replay tests and the feeding graph's tests leave it out (exclude: web_app)
+  - name: web_app
+    package: bite_transfer_bringup
+    executable: web_app
+    parameter_files: ["$(find-pkg-share bite_transfer_bringup)/config/web_app.yaml"]
+    nice: 5    # JPEG frames and the page's updates: after the loops, the camera and the tracker

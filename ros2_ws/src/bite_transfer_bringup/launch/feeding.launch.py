@@ -19,6 +19,7 @@ def generate_launch_description() -> LaunchDescription:
     control = get_package_share_directory("bite_transfer_control")
     perception = get_package_share_directory("bite_transfer_perception")
     planner = get_package_share_directory("bite_transfer_planner")
+    bringup = get_package_share_directory("bite_transfer_bringup")
     return LaunchDescription([
         Node(package="bite_transfer_control", executable="fake_hardware", name="fake_hardware",
              parameters=[os.path.join(control, "config", "fake_hardware.yaml"),
@@ -55,4 +56,7 @@ def generate_launch_description() -> LaunchDescription:
         Node(package="bite_transfer_control", executable="feeding_coordinator", name="feeding_coordinator",
              parameters=[os.path.join(control, "config", "feeding_coordinator.yaml")],
              output="screen"),
+        Node(package="bite_transfer_bringup", executable="web_app", name="web_app",
+             parameters=[os.path.join(bringup, "config", "web_app.yaml")],
+             prefix="nice -n 5", output="screen"),
     ])

@@ -17,7 +17,7 @@ PKG = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GRAPH_YAML = os.path.join(PKG, "config", "feeding_graph.yaml")
 LAUNCH = os.path.join(PKG, "launch", "feeding.launch.py")
 FEEDING = ["fake_hardware", "ft_compensator", "admittance_controller", "watchdog", "trajectory_follower",
-           "food_perception", "mouth_tracker", "planner", "feeding_coordinator"]
+           "food_perception", "mouth_tracker", "planner", "feeding_coordinator", "web_app"]
 PERCEPTION_SHARE = get_package_share_directory("bite_transfer_perception")
 MOUTH_CONFIG = "$(find-pkg-share bite_transfer_perception)/config/static_mouth.yaml"
 
@@ -310,7 +310,7 @@ def test_a_launch_file_that_differs_is_caught(tmp_path):
         ('executable="mouth_tracker"', 'executable="static_mouth"', "mouth_tracker.executable"),
         ('name="food_perception"', 'name="food"', "food_perception: only in the graph YAML"),
         ('output="screen"),\n    ])', 'remappings=[("/a", "/b")], output="screen"),\n    ])',
-         "feeding_coordinator.remappings: [] (YAML) != [('/a', '/b')] (launch)"),
+         "web_app.remappings: [] (YAML) != [('/a', '/b')] (launch)"),
     ]
     for old, new, expected in changes:
         assert text.count(old) >= 1, old

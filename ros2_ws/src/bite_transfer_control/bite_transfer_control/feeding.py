@@ -148,7 +148,8 @@ class Parts(Protocol):
 
     def mouth(self) -> object: ...  # the latest detected mouth (its message)
 
-    def plan(self, food: Food, mouth, seed: int, method: str) -> object: ...  # the BitePlan
+    def plan(self, food: Food, mouth, seed: int, method: str,
+             weights: tuple[float, float, float] | None = None) -> object: ...  # the BitePlan (weights: ce's)
 
     def execute(self, plan, mouth) -> None: ...  # the transfer, to the plan's goal
 
@@ -231,6 +232,7 @@ class FeedingLoop:
         self.report = report
         self.calibrated = calibrated  # a calibration succeeded in this node's life
         self.stage = Stage.CALIBRATE
+        self.weights: tuple[float, float, float] | None = None  # the goal's ce weights (None: the planner's)
         self.at_person = False  # the fork is at or toward the person (a cancel then backs out)
         self._plan = None
         self._mouth = None
@@ -242,8 +244,11 @@ class FeedingLoop:
         self.report(stage, detail, index, remaining)
         return time.monotonic()
 
-    def run(self, max_bites: int, method: str) -> FeedResult:
+    def run(self, max_bites: int, method: str, weights: tuple[float, float, float] | None = None) -> FeedResult:
+        """The goal: ``max_bites`` (0: the config's), ``method`` ("": the config's), ``weights``
+        (beta_e, beta_c, gamma_c) of every plan (None: the planner's)."""
         c = self.config
+        self.weights = weights
         result = FeedResult(FeedStatus.SUCCEEDED, "", Stage.CALIBRATE)
         try:
             self._run(result, max_bites or c.max_bites, method or c.method)
@@ -303,7 +308,7 @@ class FeedingLoop:
             again = f", try {attempt + 1} of {c.plan_attempts}" if attempt else ""
             self._enter(Stage.PLAN, f"method {method}, seed {seed}{again}", log.index, food.volume)
             try:
-                plan = parts.plan(food, mouth, seed, method)
+                plan = parts.plan(food, mouth, seed, method, self.weights)
                 break
             except PartFailed as exc:
                 if exc.status != "PLANNING_FAILED" or attempt + 1 == c.plan_attempts:

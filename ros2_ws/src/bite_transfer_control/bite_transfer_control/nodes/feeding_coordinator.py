@@ -32,6 +32,8 @@ from bite_transfer_control import feeding_coordinator_params as fcp
 from bite_transfer_control.feeding import MAX_BITES, FeedingLoop, FeedResult, FeedStatus, Stage
 from bite_transfer_control.ros.feeding_parts import GraphParts
 
+MAX_WEIGHT = 1000.0  # a goal's cost weight at most (the planner's PlanBite bound, bite_transfer_planner ros/validation)
+
 
 def record_msg(log) -> BiteRecord:
     """A feeding.BiteLog as a BiteRecord message."""
@@ -79,6 +81,10 @@ class FeedingCoordinator(Node):
             return f"max_bites: at most {MAX_BITES} (0 = the default {self.config.max_bites}), got {goal.max_bites}"
         if goal.method and goal.method not in fcp.METHODS:
             return f"method: one of {', '.join(fcp.METHODS)} or '' (the node's), got '{goal.method}'"
+        for name in ("beta_e", "beta_c", "gamma_c"):
+            v = getattr(goal.weights, name)
+            if not (math.isfinite(v) and 0.0 <= v <= MAX_WEIGHT):
+                return f"weights.{name}: must be finite and in [0, {MAX_WEIGHT:g}] (all zero: the planner's), got {v!r}"
         return ""
 
     def _execute(self, goal_handle):
@@ -94,7 +100,10 @@ class FeedingCoordinator(Node):
             self.parts.cancel_requested = False
             loop = FeedingLoop(self.parts, self.config, self._reporter(goal_handle), calibrated=self.calibrated)
             try:
-                result = loop.run(int(goal.max_bites), goal.method)
+                w = goal.weights
+                weights = (w.beta_e, w.beta_c, w.gamma_c)
+                weights = None if weights == (0.0, 0.0, 0.0) else weights
+                result = loop.run(int(goal.max_bites), goal.method, weights)
             except Exception as exc:  # a bug must not kill the node: the arm stopped, the goal ABORTED
                 self.get_logger().error(f"/feed failed: {exc!r}")
                 self.parts.stop_arm()

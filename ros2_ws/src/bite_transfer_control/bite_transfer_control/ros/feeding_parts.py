@@ -263,13 +263,15 @@ class GraphParts:
         raise PartFailed("MOUTH_NOT_DETECTED", f"no detected mouth on /mouth_state younger than "
                          f"{self.s.mouth_max_age:g} s within {self.s.mouth_timeout:g} s")
 
-    def plan(self, food: Food, mouth, seed: int, method: str):
+    def plan(self, food: Food, mouth, seed: int, method: str, weights=None):
         start = self.latest("/joint_states", 1.0)
         if start is None:
             raise PartFailed("NO_JOINT_STATES", "no /joint_states within 1 s: the arm's configuration is unknown")
         self._server(self.plan_client, "/plan_bite (planner)")
         req = PlanBite.Request(food=food.msg, mouth=mouth, start=start, method=method, seed=seed,
                                timeout=self.s.plan_timeout)
+        if weights is not None:
+            req.weights.beta_e, req.weights.beta_c, req.weights.gamma_c = (float(w) for w in weights)
         res = self._wait(lambda: self.plan_client.call_async(req), self.s.plan_timeout + 10.0, "/plan_bite (planner)")
         if res.status != PlanBite.Response.SUCCESS:
             raise PartFailed(status_name(PlanBite.Response, res.status), res.message)

@@ -1,0 +1,1 @@
+"""The bringup package's nodes (the web app)."""

@@ -1,0 +1,173 @@
+"""The web app's HTTP and WebSocket server (Starlette on uvicorn; no rclpy here).
+
+    GET  /              the page (static/index.html; the CSS and JavaScript under /static/)
+    GET  /api/state     the PageState snapshot as JSON
+    POST /api/command   one command (commands.py) as JSON: {"ok": bool, "message": str}
+    WS   /ws            the snapshot every 1 / update_rate s and each new camera frame (a binary
+                        JPEG message, at most camera_rate a second); commands in, replies out
+
+Every route needs ``?token=T`` (or the header ``X-Bite-Token: T``) when a token is set; a
+WebSocket must come from the page's own origin.  ``actions.on_command(Command) -> (ok, message)``
+is the node's; it runs in a worker thread, so a slow service never blocks the stream.  When the
+socket that started a feed closes and ``stop_on_disconnect`` is on, the node gets a ``stop``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import json
+import os
+import threading
+import time
+from dataclasses import dataclass
+from urllib.parse import urlparse
+
+from bite_transfer_bringup.web.commands import MAX_COMMAND_BYTES, Command, CommandError, parse_command
+from bite_transfer_bringup.web.state import PageState
+
+STATIC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "static")
+HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer",
+           "Content-Security-Policy": "default-src 'self'; img-src 'self' blob: data:; connect-src 'self'; "
+                                      "style-src 'self'; script-src 'self'; frame-ancestors 'none'"}
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    host: str = "127.0.0.1"
+    port: int = 8080
+    token: str = ""
+    stop_on_disconnect: bool = True
+    update_rate: float = 10.0  # [Hz] snapshots per socket
+    camera_rate: float = 5.0  # [Hz] camera frames per socket at most
+
+
+def make_app(state: PageState, actions, config: ServerConfig, log=print):
+    """The Starlette application."""
+    from starlette.applications import Starlette
+    from starlette.responses import FileResponse, JSONResponse, PlainTextResponse
+    from starlette.routing import Mount, Route, WebSocketRoute
+    from starlette.staticfiles import StaticFiles
+    from starlette.websockets import WebSocketDisconnect
+
+    owners: dict = {"feed": None}  # the socket that started the running feed
+
+    def authorised(request) -> bool:
+        if not config.token:
+            return True
+        given = request.query_params.get("token") or request.headers.get("x-bite-token") or ""
+        return hmac.compare_digest(given.encode(), config.token.encode())
+
+    async def run_command(obj, who) -> dict:
+        try:
+            cmd = parse_command(obj)
+        except CommandError as exc:
+            return {"ok": False, "message": str(exc)}
+        ok, message = await asyncio.to_thread(actions.on_command, cmd)
+        if ok and cmd.type in ("start", "next_bite"):
+            owners["feed"] = who
+        state.event(f"{cmd.type}: {'ok' if ok else 'refused'}: {message}")
+        return {"ok": bool(ok), "message": message}
+
+    async def page(request):
+        if not authorised(request):
+            return PlainTextResponse("403: a token is needed (?token=...)", status_code=403, headers=HEADERS)
+        return FileResponse(os.path.join(STATIC, "index.html"), headers=HEADERS)
+
+    async def api_state(request):
+        if not authorised(request):
+            return JSONResponse({"error": "token"}, status_code=403, headers=HEADERS)
+        return JSONResponse(state.snapshot(), headers=HEADERS)
+
+    async def api_command(request):
+        if not authorised(request):
+            return JSONResponse({"ok": False, "message": "token"}, status_code=403, headers=HEADERS)
+        body = await request.body()
+        if len(body) > MAX_COMMAND_BYTES:
+            return JSONResponse({"ok": False, "message": "command: too long"}, status_code=413, headers=HEADERS)
+        try:
+            obj = json.loads(body or b"null")
+        except ValueError:
+            return JSONResponse({"ok": False, "message": "command: not JSON"}, status_code=400, headers=HEADERS)
+        reply = await run_command(obj, "http")
+        return JSONResponse(reply, status_code=200 if reply["ok"] else 400, headers=HEADERS)
+
+    async def socket(ws):
+        origin = ws.headers.get("origin")
+        host = ws.headers.get("host", "")
+        if not authorised(ws) or (origin and urlparse(origin).netloc != host):
+            await ws.close(code=1008)
+            return
+        await ws.accept()
+        who = object()
+        stop = asyncio.Event()
+
+        async def sender():
+            last_seq, last_frame = 0, 0.0
+            while not stop.is_set():
+                frame = state.latest_frame()
+                now = time.monotonic()
+                if frame is not None and frame.seq != last_seq and now - last_frame >= 1.0 / config.camera_rate:
+                    await ws.send_bytes(frame.jpeg)
+                    last_seq, last_frame = frame.seq, now
+                await ws.send_text(json.dumps({"type": "state", **state.snapshot(now)}, allow_nan=False))
+                await asyncio.sleep(1.0 / config.update_rate)
+
+        task = asyncio.create_task(sender())
+        try:
+            while True:
+                text = await ws.receive_text()
+                if len(text) > MAX_COMMAND_BYTES:
+                    reply = {"ok": False, "message": "command: too long"}
+                else:
+                    try:
+                        obj = json.loads(text)
+                    except ValueError:
+                        obj = None
+                    reply = await run_command(obj, who) if obj is not None else {"ok": False,
+                                                                                  "message": "command: not JSON"}
+                await ws.send_text(json.dumps({"type": "reply", **reply}))
+        except (WebSocketDisconnect, RuntimeError):
+            pass
+        finally:
+            stop.set()
+            task.cancel()
+            if owners["feed"] is who:
+                owners["feed"] = None
+                if config.stop_on_disconnect and state.snapshot()["feed"]["active"]:
+                    log("the page that started the feed disconnected: stop (stop_on_disconnect)")
+                    ok, message = await asyncio.to_thread(actions.on_command, Command("stop"))
+                    state.event(f"browser disconnected: stop: {message}")
+
+    routes = [Route("/", page), Route("/api/state", api_state), Route("/api/command", api_command, methods=["POST"]),
+              WebSocketRoute("/ws", socket), Mount("/static", StaticFiles(directory=STATIC), name="static")]
+    return Starlette(routes=routes)
+
+
+class WebServer:
+    """uvicorn serving :func:`make_app` in a thread of its own; ``port`` 0 picks a free one."""
+
+    def __init__(self, state: PageState, actions, config: ServerConfig, log=print):
+        import uvicorn
+
+        self.config = config
+        app = make_app(state, actions, config, log)
+        self._server = uvicorn.Server(uvicorn.Config(app, host=config.host, port=config.port, log_level="warning",
+                                                     ws="websockets-sansio", lifespan="off", access_log=False))
+        self._server.install_signal_handlers = lambda: None  # (the node owns SIGINT)
+        self._thread = threading.Thread(target=self._server.run, name="web_app_server", daemon=True)
+
+    def start(self, timeout: float = 10.0) -> int:
+        """Serve; the bound port once listening (ValueError naming host and port if it could not bind)."""
+        self._thread.start()
+        end = time.monotonic() + timeout
+        while not self._server.started:
+            if not self._thread.is_alive() or time.monotonic() > end:
+                raise ValueError(f"host/port: could not serve on {self.config.host}:{self.config.port} "
+                                 "(taken, or not an address of this machine)")
+            time.sleep(0.02)
+        return self._server.servers[0].sockets[0].getsockname()[1]
+
+    def stop(self) -> None:
+        self._server.should_exit = True
+        self._thread.join(timeout=5.0)

@@ -1,0 +1,111 @@
+"""The web app's library (web/): the commands the server accepts, the preference slider's weights,
+the page state and the camera overlays (issue 16).  The server and the page run against the real
+graph in tests/test_web_app.py."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from bite_transfer_bringup import web_app_params as wp
+from bite_transfer_bringup.web.commands import (
+    MAX_BITES,
+    PREFERENCE_STOPS,
+    CommandError,
+    parse_command,
+    preference_label,
+    preference_weights,
+)
+from bite_transfer_bringup.web.state import PageState, food_overlay, mouth_overlay, project
+from bite_transfer_core.frames import DEFAULT_T_BASE_CAMERA, DEFAULT_T_BASE_MOUTH
+from bite_transfer_core.parameters import defaults
+
+K = np.array([[307.5, 0.0, 159.5], [0.0, 307.5, 119.5], [0.0, 0.0, 1.0]])
+
+
+def test_valid_commands():
+    c = parse_command({"type": "start", "method": "comfort", "max_bites": 3, "preference": 0.0})
+    assert (c.type, c.method, c.max_bites, c.weights) == ("start", "comfort", 3, PREFERENCE_STOPS[0][2])
+    assert parse_command({"type": "next_bite"}).max_bites == 1
+    assert parse_command({"type": "stop"}).type == "stop"
+    assert parse_command({"type": "reset"}).type == "reset"
+
+
+@pytest.mark.parametrize("obj, field", [
+    ([1, 2], "command"), ({"type": "publish", "topic": "/cmd_twist"}, "type"), ({}, "type"),
+    ({"type": "stop", "speed": 1.0}, "speed"), ({"type": "start", "method": "teleport"}, "method"),
+    ({"type": "start", "max_bites": 0}, "max_bites"), ({"type": "start", "max_bites": MAX_BITES + 1}, "max_bites"),
+    ({"type": "start", "max_bites": 2.5}, "max_bites"), ({"type": "start", "max_bites": True}, "max_bites"),
+    ({"type": "start", "preference": 1.5}, "preference"), ({"type": "start", "preference": math.nan}, "preference"),
+    ({"type": "start", "preference": "high"}, "preference"), ({"type": "next_bite", "max_bites": 3}, "max_bites"),
+])
+def test_bad_commands_are_refused_naming_the_field(obj, field):
+    with pytest.raises(CommandError, match=field):
+        parse_command(obj)
+
+
+def test_the_preference_slider_runs_through_table_iii_s_regimes():
+    for p, _, w in PREFERENCE_STOPS:
+        assert preference_weights(p) == pytest.approx(w)
+    ws = np.array([preference_weights(p) for p in np.linspace(0.0, 1.0, 21)])
+    assert np.all(np.diff(ws[:, 0]) > 0) and np.all(np.diff(ws[:, 1]) < 0)  # more efficiency, less comfort
+    assert preference_label(0.45) == "comfort + efficiency (Table II)" and preference_label(0.9) == "high efficiency"
+
+
+def test_a_point_projects_where_the_pinhole_puts_it():
+    p = DEFAULT_T_BASE_CAMERA[:3, 3] + DEFAULT_T_BASE_CAMERA[:3, 2] * 0.5 + DEFAULT_T_BASE_CAMERA[:3, 0] * 0.1
+    uv = project(p, K, DEFAULT_T_BASE_CAMERA)[0]
+    assert uv == pytest.approx([159.5 + 307.5 * 0.1 / 0.5, 119.5], abs=1e-6)
+    behind = DEFAULT_T_BASE_CAMERA[:3, 3] - DEFAULT_T_BASE_CAMERA[:3, 2]
+    assert np.all(np.isnan(project(behind, K, DEFAULT_T_BASE_CAMERA)))
+
+
+def test_the_default_mouth_and_a_food_fall_on_the_default_camera_s_image():
+    m = mouth_overlay(DEFAULT_T_BASE_MOUTH, 0.055, 0.045, K, DEFAULT_T_BASE_CAMERA)
+    assert m is not None and 0 < m["u"] < 320 and 0 < m["v"] < 240 and 2 < m["rx"] < 80 and 2 < m["ry"] < 80
+    cube = DEFAULT_T_BASE_MOUTH[:3, 3] + DEFAULT_T_BASE_MOUTH[:3, 2] * 0.1 + np.array(
+        [[x, y, z] for x in (-0.01, 0.01) for y in (-0.01, 0.01) for z in (-0.01, 0.01)])
+    f = food_overlay(cube, K, DEFAULT_T_BASE_CAMERA)
+    assert f is not None and f["u0"] < f["u1"] and f["v0"] < f["v1"]
+
+
+def test_the_snapshot_is_json_and_keeps_10_s_of_force():
+    s = PageState(0.25, 3.0, force_window=10.0)
+    for k in range(1500):
+        s.add_force(k * 0.01, 0.1 + 0.001 * k)
+    s.add_force(15.0, math.nan)  # (dropped)
+    s.set_feedback("execute", "to the mouth", 1, 12.5e-6)
+    s.set_plan("ce", 0.05, 0.4, 0.3, 1.8, 0.2)
+    s.set_watchdog("FAULT", "ESTOP: e-stop requested", 14.0)
+    snap = s.snapshot(now=15.0)
+    json.dumps(snap, allow_nan=False)
+    assert min(snap["force"]["t"]) >= -10.0 - 1e-9 and max(snap["force"]["t"]) <= 0.0
+    assert snap["feed"]["active"] and snap["feed"]["remaining_cm3"] == 12.5 and snap["feed"]["initial_cm3"] == 12.5
+    assert snap["watchdog"] == {"level": "FAULT", "message": "ESTOP: e-stop requested", "age": 1.0}
+    assert snap["plan"]["comfort"] == 0.05 and snap["camera"] is None
+    s.set_feedback("back_out", "", 1, 6e-6)
+    assert s.snapshot()["feed"]["bites"] == 1
+
+
+@pytest.mark.parametrize("host, ok", [("127.0.0.1", True), ("localhost", True), ("::1", True),
+                                      ("0.0.0.0", False), ("192.168.1.5", False)])
+def test_loopback_is_told_apart(host, ok):
+    assert wp.loopback(host) is ok
+
+
+def test_the_parameters_have_physical_bounds():
+    from bite_transfer_core.parameters import check
+
+    assert defaults(wp.SCHEMA)["host"] == "127.0.0.1" and defaults(wp.SCHEMA)["port"] == 8080
+    for name, bad in (("port", 70000), ("update_rate", 0.0), ("token", "a b"), ("host", ""), ("camera_rate", 100.0)):
+        assert check(wp.SCHEMA, name, bad) is not None, name
+    assert check(wp.SCHEMA, "port", 0) is None
+
+
+def test_the_shipped_config_is_the_schema_s():
+    import os
+
+    from ament_index_python.packages import get_package_share_directory
+
+    shipped = open(os.path.join(get_package_share_directory("bite_transfer_bringup"), "config", "web_app.yaml")).read()
+    assert shipped == wp.config_yaml()
