@@ -16,7 +16,7 @@ PYTEST_DIRS := $(wildcard $(WS)/src/*/test) $(ROOT)/tests
 DEMO_OUT ?= $(ROOT)/demo_out
 BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
-.PHONY: setup apt venv build test lint pytest test-control-graph test-perception test-feeding demo bench bench-perception clean
+.PHONY: setup apt venv build test lint pytest test-control-graph test-perception test-feeding test-web demo bench bench-perception clean
 
 setup: apt $(VENV)/.requirements.stamp $(WS)/install/.build.stamp $(VENV)/bin/bite-transfer
 
@@ -62,7 +62,11 @@ lint: setup
 	$(ENV) && ruff check $(ROOT)
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
-pytest: setup
+py# The web app in a real browser against the feeding graph (issue 16; about 6 min).
+test-web: setup
+	$(ENV) && python -m pytest -m web_app $(ROOT)/tests/test_web_app.py $(WS)/src/bite_transfer_bringup/test/test_web.py
+
+test: setup
 	$(ENV) && python -m pytest -m "not feeding_demo" $(PYTEST_DIRS)
 
 # The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 90 s).

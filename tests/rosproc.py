@@ -96,7 +96,9 @@ def python_script(path: str, *args: str) -> list[str]:
 # What a bite's message says when the host, not the code under test, stopped it: a real-time stream
 # (the F/T sensor, the watchdog's status, the compensated force, the mouth) went silent past its limit
 # because the machine did not run the graph for that long (a shared 2-core CI host; a VM's steal).
-HOST_STALLS = ("FT_STALE", "no watchdog status for", "no compensated force for", "MOUTH_STALE")
+# ("no mouth for": /mouth_state silent, which the tracker's per-frame message rules out but for a stall;
+# a face the tracker does not find is "the mouth is not detected", and is not a stall.)
+HOST_STALLS = ("FT_STALE", "no watchdog status for", "no compensated force for", "MOUTH_STALE", "no mouth for")
 
 
 def host_stall(message: str) -> bool:

@@ -220,12 +220,13 @@ def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
             wait(watcher.on_executor(handle.cancel_goal_async), 30.0, "cancel")
             return True
         return False
-    for attempt in range(3):  # counted reruns of a transfer a stalled stream stopped before the cancel
+    for attempt in range(3):  # counted reruns of a transfer a stalled stream stopped before the cancel did
+        canceled.clear()
         res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1), on_stage=cancel_in_transfer)
         print(res.message, [s for _, s in stages])
-        if canceled or not host_stall(res.message) or attempt == 2:
+        if not host_stall(res.message) or attempt == 2:
             break
-        print(f"cancel: the host stalled the graph before the cancel ({res.message}); run {attempt + 2} of 3")
+        print(f"cancel: the host stalled the graph before the cancel took ({res.message}); run {attempt + 2} of 3")
     assert canceled, f"the transfer never started: {res.message}"
     assert res.status == Feed.Result.CANCELED and "backed out" in res.message, res.message
     assert "back_out" in [s for t, s in stages if t >= canceled["t"]]

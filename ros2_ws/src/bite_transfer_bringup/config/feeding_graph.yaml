@@ -103,4 +103,5 @@ nodes:
     package: bite_transfer_bringup
     executable: web_app
     parameter_files: ["$(find-pkg-share bite_transfer_bringup)/config/web_app.yaml"]
-    nice: 5    # JPEG frames and the page's updates: after the loops, the camera and the tracker
+    # (no nice: the loops, the camera and the tracker run under SCHED_FIFO above it anyway; at nice 5 the
+    # page got 4 updates and under one camera frame a second on two cores)

@@ -32,7 +32,6 @@ from bite_transfer_perception.camera_extrinsics import t_base_camera
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.action import ActionClient
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
@@ -69,7 +68,7 @@ class WebApp(Node):
         self._latest: dict = {}
         self._goal = None  # the handle of the feed this node started
         self._lock = threading.Lock()
-        self._last_force = -math.inf
+        self._last_force = self._last_frame = -math.inf
         for topic, typ, qos in (("/camera/camera_info", CameraInfo, IMAGES),
                                 ("/mouth_state", MouthState, best_effort(5)),
                                 ("/food_geometry", FoodGeometry, LATCHED)):
@@ -102,6 +101,10 @@ class WebApp(Node):
 
     def _on_image(self, msg: Image) -> None:
         v = ros_params.current_values(self, wp.SCHEMA)
+        now = time.monotonic()
+        if not self.state.viewers or now - self._last_frame < 1.0 / v["camera_rate"]:
+            return  # (no page open, or a frame sent not long ago: no JPEG to make)
+        self._last_frame = now
         if msg.encoding not in ("rgb8", "bgr8") or msg.width * msg.height * 3 != len(msg.data):
             return
         img = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.width, 3)
@@ -221,7 +224,9 @@ class WebApp(Node):
 
 
 def main(args=None) -> None:
-    run_node(WebApp, wp.NODE_NAME, wp.config_yaml, args, make_executor=lambda: MultiThreadedExecutor(num_threads=3))
+    # (one executor thread: the page's commands wait for their futures in the server's threads, and
+    # rclpy's MultiThreadedExecutor holds the GIL so much that the server's thread then starves)
+    run_node(WebApp, wp.NODE_NAME, wp.config_yaml, args)
 
 
 if __name__ == "__main__":

@@ -103,16 +103,23 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
         stop = asyncio.Event()
 
         async def sender():
-            last_seq, last_frame = 0, 0.0
-            while not stop.is_set():
-                frame = state.latest_frame()
-                now = time.monotonic()
-                if frame is not None and frame.seq != last_seq and now - last_frame >= 1.0 / config.camera_rate:
-                    await ws.send_bytes(frame.jpeg)
-                    last_seq, last_frame = frame.seq, now
-                await ws.send_text(json.dumps({"type": "state", **state.snapshot(now)}, allow_nan=False))
-                await asyncio.sleep(1.0 / config.update_rate)
+            last_seq, period = 0, 1.0 / config.update_rate
+            tick = time.monotonic()
+            try:
+                while not stop.is_set():
+                    frame = state.latest_frame()
+                    now = time.monotonic()
+                    if frame is not None and frame.seq != last_seq:  # (the node makes them at camera_rate)
+                        await ws.send_bytes(frame.jpeg)
+                        last_seq = frame.seq
+                    await ws.send_text(json.dumps({"type": "state", **state.snapshot(now)}, allow_nan=False))
+                    tick = max(tick + period, time.monotonic())  # (a fixed rate, no backlog after a stall)
+                    await asyncio.sleep(tick - time.monotonic())
+            except Exception as exc:  # a closed socket ends it; anything else is a bug to see in the log
+                if not stop.is_set() and not isinstance(exc, (WebSocketDisconnect, RuntimeError)):
+                    log(f"the page's stream ended: {exc!r}")
 
+        state.viewer(+1)
         task = asyncio.create_task(sender())
         try:
             while True:
@@ -132,6 +139,7 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
         finally:
             stop.set()
             task.cancel()
+            state.viewer(-1)
             if owners["feed"] is who:
                 owners["feed"] = None
                 if config.stop_on_disconnect and state.snapshot()["feed"]["active"]:

@@ -76,6 +76,7 @@ class PageState:
         self.overlay: dict = {}
         self.events: deque = deque(maxlen=8)  # (wall time, text) of command results
         self.twist = {"speed": 0.0, "t": None}
+        self.viewers = 0  # pages connected (the node makes camera JPEGs only while one is)
 
     # ---- writers (the node)
     def add_force(self, t: float, magnitude: float) -> None:
@@ -127,6 +128,10 @@ class PageState:
     def event(self, text: str) -> None:
         with self.lock:
             self.events.append((time.time(), text))
+
+    def viewer(self, delta: int) -> None:
+        with self.lock:
+            self.viewers = max(0, self.viewers + delta)
 
     # ---- readers (the server)
     def latest_frame(self) -> Frame | None:

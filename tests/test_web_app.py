@@ -1,0 +1,325 @@
+"""The web app in a real browser (issue 16): Playwright drives Debian's headless Chromium against
+the feeding graph (fake_hardware, perception, planner, control, coordinator and web_app as
+separate processes over DDS).
+
+* The page loads; the camera image updates with the mouth drawn on it; the watchdog's state
+  shows; the page updates twice a second or more; axe-core (vendored, tests/vendor) finds no serious or
+  critical violation; the STOP button is the first control reached by the keyboard.
+* "Start feeding" leads to a bite (the bite count rises) with the plan's costs and the force plot
+  drawn; STOP during the next transfer stops the arm: the first zero twist on /cmd_twist within
+  200 ms of the press, nothing but zeros after; the watchdog's ESTOP shows, and "Reset after a
+  fault" clears it.
+* A browser that closes mid-transfer stops the arm (stop_on_disconnect).
+* A web_app with a token refuses a page, the API and a socket without it; bad commands are refused
+  naming the field; a socket from a foreign origin is refused.
+
+Screenshots of each state go to the test's folder (one is in docs/results/web_app.png).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import threading
+import time
+import urllib.error
+import urllib.request
+from collections import deque
+
+import numpy as np
+import pytest
+from rosproc import ROOT, process
+
+pytestmark = pytest.mark.web_app
+DOMAIN = 1 + (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 70) % 101
+CHROMIUM = "/usr/lib/chromium/chromium"
+AXE = os.path.join(ROOT, "tests", "vendor", "axe-core", "axe.min.js")
+BITE_TIMEOUT = 360.0  # [s] a bite from the page on two loaded cores (perceive, plan, execute, bite, back out)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class TwistLog:
+    """(wall time of arrival, |v| [m/s]) of every /cmd_twist, from this process's own node."""
+
+    def __init__(self, rclpy):
+        from bite_transfer_core.ros.qos import best_effort
+        from geometry_msgs.msg import TwistStamped
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.node = rclpy.create_node("web_app_test")
+        self.log: deque = deque(maxlen=20000)
+        self.node.create_subscription(TwistStamped, "/cmd_twist", self._on, best_effort(1000))
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def _on(self, msg) -> None:
+        v = msg.twist.linear
+        self.log.append((time.time(), math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)))
+
+    def since(self, t: float) -> list[tuple[float, float]]:
+        return [x for x in list(self.log) if x[0] >= t]
+
+    def moving(self, within: float = 0.3, speed: float = 0.003) -> bool:
+        return any(v > speed for _, v in self.since(time.time() - within))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope="module")
+def web_graph(tmp_path_factory):
+    """The feeding graph with the web app on a free port (passive perception, the head still),
+    a /cmd_twist log, and a headless Chromium."""
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f"no Chromium at {CHROMIUM}: `make setup` installs Debian's chromium")
+    saved = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN)
+    import rclpy
+    from bite_transfer_bringup.supervisor import Graph
+    from playwright.sync_api import sync_playwright
+
+    port = free_port()
+    overrides = {"web_app": {"port": port},
+                 "fake_hardware": {"head_motion_amplitude": [0.0, 0.0, 0.0], "head_motion_period": 0.0},
+                 "food_perception": {"active": False, "passive_window": 1.5}}
+    shots = tmp_path_factory.mktemp("web_app_screens")
+    graph = Graph(None, overrides=overrides, log_dir=str(tmp_path_factory.mktemp("web_app_logs")),
+                  kill_with_parent=False)
+    rclpy.init()
+    twists = pw = browser = None
+    try:
+        graph.start()
+        graph.wait_ready()
+        twists = TwistLog(rclpy)
+        pw = sync_playwright().start()
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        yield {"graph": graph, "url": f"http://127.0.0.1:{port}/", "twists": twists, "browser": browser,
+               "shots": shots}
+    finally:
+        if browser is not None:
+            browser.close()
+        if pw is not None:
+            pw.stop()
+        if twists is not None:
+            twists.close()
+        rclpy.try_shutdown()
+        graph.stop()
+        print(f"web_app screenshots: {shots}")
+        if saved is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = saved
+
+
+def open_page(env, width: int = 1000, height: int = 1000):
+    # (bypass_csp: axe-core is injected as a script tag, which the page's own CSP forbids)
+    ctx = env["browser"].new_context(viewport={"width": width, "height": height}, bypass_csp=True)
+    page = ctx.new_page()
+    console: list[str] = []
+    page.on("console", lambda m: console.append(m.text))
+    page.goto(env["url"])
+    end = time.monotonic() + 60.0
+    while not page.evaluate("() => !!(window.bite && window.bite.states > 0)"):
+        if time.monotonic() > end:
+            raise AssertionError(f"no state on the page within 60 s: connection "
+                                 f"{page.inner_text('#connection')!r}, console {console[-5:]}")
+        time.sleep(0.1)
+    return ctx, page
+
+
+def state(page) -> dict:
+    return page.evaluate("() => window.bite.lastState")
+
+
+def wait_state(page, predicate, timeout: float, what: str) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        s = state(page)
+        if s is not None and predicate(s):
+            return s
+        time.sleep(0.1)
+    raise AssertionError(f"{what}: not within {timeout:g} s; last state {json.dumps(state(page))[:1500]}")
+
+
+def canvas_pixels(page, canvas: str) -> np.ndarray:
+    data = page.evaluate(f"""() => {{ const c = document.getElementById("{canvas}");
+        return Array.from(c.getContext("2d").getImageData(0, 0, c.width, c.height).data); }}""")
+    w, h = page.evaluate(f"() => {{ const c = document.getElementById('{canvas}'); return [c.width, c.height]; }}")
+    return np.array(data, np.uint8).reshape(h, w, 4)
+
+
+def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
+    ctx, page = open_page(web_graph)
+    try:
+        wait_state(page, lambda s: s["camera"] is not None and s["watchdog"]["level"] != "UNKNOWN", 30.0,
+                   "a camera frame and a watchdog status")
+        t0, n0, f0 = time.monotonic(), page.evaluate("window.bite.states"), page.evaluate("window.bite.frames")
+        time.sleep(4.0)
+        dt = time.monotonic() - t0
+        rate = (page.evaluate("window.bite.states") - n0) / dt
+        fps = (page.evaluate("window.bite.frames") - f0) / dt
+        print(f"page updates: {rate:.1f} states/s, {fps:.1f} camera frames/s")
+        assert rate >= 2.0 and fps >= 0.5  # (live; the figures go in the note: 10/s and 5/s is the aim)
+        s = wait_state(page, lambda s: s["camera"].get("mouth") is not None, 20.0, "the mouth on the image")
+        rgb = canvas_pixels(page, "camera")[:, :, :3]
+        assert rgb.mean() > 30  # an image, not the black canvas
+        m = s["camera"]["mouth"]
+        u, v = int(round(m["u"] + m["rx"])), int(round(m["v"]))
+        near = rgb[max(v - 3, 0):v + 4, max(u - 3, 0):u + 4].reshape(-1, 3)
+        assert np.any((near[:, 1] > 180) & (near[:, 0] < 80)), "the mouth's green ellipse is not drawn"
+        assert page.inner_text("#watchdog-level") in ("OK", "WARN", "FAULT")
+        page.keyboard.press("Tab")
+        assert page.evaluate("document.activeElement.id") == "stop"
+        page.add_script_tag(path=AXE)
+        res = page.evaluate("() => axe.run(document, {resultTypes: ['violations']})")
+        bad = [(v["impact"], v["id"], v["help"]) for v in res["violations"] if v["impact"] in ("serious", "critical")]
+        print("axe-core violations:", [(v["impact"], v["id"]) for v in res["violations"]])
+        assert not bad, bad
+        page.screenshot(path=str(web_graph["shots"] / "1_idle.png"), full_page=True)
+    finally:
+        ctx.close()
+
+
+def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
+    twists, shots = web_graph["twists"], web_graph["shots"]
+    ctx, page = open_page(web_graph)
+    try:
+        page.fill("#max-bites", "2")
+        page.click("#start")
+        wait_state(page, lambda s: s["feed"]["active"], 15.0, "the feed started")
+        s = wait_state(page, lambda s: s["feed"]["stage"] == "execute", BITE_TIMEOUT, "the first transfer")
+        page.screenshot(path=str(shots / "2_transfer.png"), full_page=True)
+        s = wait_state(page, lambda s: s["feed"]["bites"] >= 1 or not s["feed"]["active"], BITE_TIMEOUT,
+                       "the first bite")
+        assert s["feed"]["bites"] >= 1, s["feed"]
+        assert page.inner_text("#bites") != "0"
+        assert s["plan"] is not None and page.inner_text("#comfort") != "–"
+        plot = canvas_pixels(page, "force")[:, :, :3].astype(int)
+        line = (abs(plot[:, :, 0] - 11) < 40) & (abs(plot[:, :, 1] - 79) < 40) & (plot[:, :, 2] > 130)
+        assert line.sum() > 50, "the force curve is not drawn"
+        page.screenshot(path=str(shots / "3_bitten.png"), full_page=True)
+        # the second transfer: STOP while the arm moves
+        s = wait_state(page, lambda s: (s["feed"]["stage"] == "execute" and s["feed"]["bite_index"] >= 2
+                                        and twists.moving()) or not s["feed"]["active"], BITE_TIMEOUT,
+                       "the second transfer under way")
+        assert s["feed"]["active"], s["feed"]
+        page.click("#stop")
+        t_press = page.evaluate("window.bite.stopAt") / 1000.0
+        time.sleep(1.5)
+        after = twists.since(t_press)
+        zero = next((t for t, v in after if v < 1e-9), None)
+        assert zero is not None, "no zero twist after STOP"
+        latency = zero - t_press
+        print(f"STOP: the first zero /cmd_twist {latency * 1e3:.0f} ms after the press")
+        assert latency <= 0.2
+        assert all(v < 1e-9 for t, v in after if t > zero + 0.05), "the arm moved after the stop"
+        s = wait_state(page, lambda s: s["watchdog"]["level"] == "FAULT" and "ESTOP" in s["watchdog"]["message"],
+                       5.0, "the e-stop on the page")
+        wait_state(page, lambda s: not s["feed"]["active"], 60.0, "the feed ended")
+        page.screenshot(path=str(shots / "4_stopped.png"), full_page=True)
+        page.click("#reset")
+        wait_state(page, lambda s: s["watchdog"]["level"] in ("OK", "WARN"), 10.0, "the watchdog reset")
+    finally:
+        ctx.close()
+
+
+def test_a_page_that_closes_mid_transfer_stops_the_arm(web_graph):
+    twists = web_graph["twists"]
+    ctx, page = open_page(web_graph)
+    closed = False
+    try:
+        page.click("#next")
+        wait_state(page, lambda s: (s["feed"]["stage"] == "execute" and twists.moving()) or
+                   (s["feed"]["status"] != "" and not s["feed"]["active"]), BITE_TIMEOUT, "the transfer under way")
+        assert twists.moving(), state(page)["feed"]
+        t_close = time.time()
+        ctx.close()
+        closed = True
+        time.sleep(2.0)
+        after = twists.since(t_close)
+        zero = next((t for t, v in after if v < 1e-9), None)
+        assert zero is not None and zero - t_close < 1.0, "the arm did not stop when the page went away"
+        print(f"disconnect: the first zero /cmd_twist {(zero - t_close) * 1e3:.0f} ms after the page closed")
+        assert not any(v > 1e-9 for t, v in after if t > zero + 0.05)
+    finally:
+        if not closed:
+            ctx.close()
+        req = urllib.request.Request(web_graph["url"] + "api/command", data=b'{"type": "reset"}', method="POST")
+        for _ in range(20):  # the feed may still be backing out of the cancel: reset once the cause is gone
+            try:
+                if json.load(urllib.request.urlopen(req, timeout=5))["ok"]:
+                    break
+            except urllib.error.HTTPError:
+                pass
+            time.sleep(1.0)
+
+
+def test_the_token_the_commands_and_the_origin_are_checked(tmp_path):
+    import websockets.sync.client as wsc
+    from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+    port = free_port()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(1 + (DOMAIN + 1) % 101), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    argv = [os.path.join(ROOT, ".venv", "bin", "bite-transfer"), "run", "bite_transfer_bringup", "web_app",
+            "--ros-args", "-p", f"port:={port}", "-p", "token:=s3cret"]
+    base = f"http://127.0.0.1:{port}"
+    with process(argv, env=env):
+        end = time.monotonic() + 30.0
+        while True:
+            try:
+                urllib.request.urlopen(base + "/?token=s3cret", timeout=2)
+                break
+            except (urllib.error.URLError, ConnectionError):
+                assert time.monotonic() < end, "web_app did not serve"
+                time.sleep(0.3)
+
+        def status(path: str, body: bytes | None = None) -> tuple[int, dict | str]:
+            req = urllib.request.Request(base + path, data=body, method="POST" if body is not None else "GET")
+            try:
+                r = urllib.request.urlopen(req, timeout=5)
+                code, text = r.status, r.read().decode()
+            except urllib.error.HTTPError as exc:
+                code, text = exc.code, exc.read().decode()
+            try:
+                return code, json.loads(text)
+            except ValueError:
+                return code, text
+        assert status("/")[0] == 403 and status("/api/state")[0] == 403
+        assert status("/api/command", b'{"type": "stop"}')[0] == 403
+        assert status("/?token=wrong")[0] == 403
+        assert status("/api/state?token=s3cret")[0] == 200
+        code, reply = status("/api/command?token=s3cret", b'{"type": "start", "max_bites": 500}')
+        assert code == 400 and "max_bites" in reply["message"]
+        code, reply = status("/api/command?token=s3cret", b'{"type": "publish", "topic": "/cmd_twist"}')
+        assert code == 400 and "type" in reply["message"]
+        code, reply = status("/api/command?token=s3cret", b"x" * 5000)
+        assert code == 413
+        code, reply = status("/api/command?token=s3cret", b'{"type": "stop"}')  # no watchdog on this domain
+        assert code == 400 and "not available" in reply["message"]
+        refused = (InvalidStatus, ConnectionClosed)  # (a 403 to the handshake, or a close)
+        with pytest.raises(refused):
+            with wsc.connect(f"ws://127.0.0.1:{port}/ws?token=s3cret", origin="http://evil.example",
+                             open_timeout=5) as ws:
+                ws.recv(timeout=5)
+        with pytest.raises(refused):
+            with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=5) as ws:
+                ws.recv(timeout=5)
+        with wsc.connect(f"ws://127.0.0.1:{port}/ws?token=s3cret", origin=base, open_timeout=5) as ws:
+            msg = json.loads(next(m for m in iter(lambda: ws.recv(timeout=5), None) if isinstance(m, str)))
+            assert msg["type"] == "state" and msg["watchdog"]["level"] == "UNKNOWN"
+            ws.send(json.dumps({"type": "reset", "extra": 1}))
+            reply = next(json.loads(m) for m in iter(lambda: ws.recv(timeout=5), None)
+                         if isinstance(m, str) and json.loads(m)["type"] == "reply")
+            assert not reply["ok"] and "extra" in reply["message"]
+        assert status("/api/state?token=s3cret")[0] == 200  # still serving
