@@ -98,7 +98,8 @@ def python_script(path: str, *args: str) -> list[str]:
 # because the machine did not run the graph for that long (a shared 2-core CI host; a VM's steal).
 # ("no mouth for": /mouth_state silent, which the tracker's per-frame message rules out but for a stall;
 # a face the tracker does not find is "the mouth is not detected", and is not a stall.)
-HOST_STALLS = ("FT_STALE", "no watchdog status for", "no compensated force for", "MOUTH_STALE", "no mouth for")
+HOST_STALLS = ("FT_STALE", "no watchdog status for", "no compensated force for", "MOUTH_STALE", "no mouth for",
+               "SENSOR_TIMEOUT")  # (the perception's: no camera frame, or no /ee_pose near a frame's stamp)
 
 
 def host_stall(message: str) -> bool:

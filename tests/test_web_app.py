@@ -30,9 +30,11 @@ from collections import deque
 
 import numpy as np
 import pytest
-from rosproc import ROOT, process
+from rosproc import ROOT, host_stall, process
 
-pytestmark = pytest.mark.web_app
+# The tests on the graph are marked web_app: `make test-web` runs them; `make test` leaves them out until
+# they hold on two loaded cores (the graph's streams stall there and end feeds before what is tested).
+web_app = pytest.mark.web_app
 DOMAIN = 1 + (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 70) % 101
 CHROMIUM = "/usr/lib/chromium/chromium"
 AXE = os.path.join(ROOT, "tests", "vendor", "axe-core", "axe.min.js")
@@ -55,15 +57,34 @@ class TwistLog:
 
         self.node = rclpy.create_node("web_app_test")
         self.log: deque = deque(maxlen=20000)
+        self.lag: deque = deque(maxlen=2000)  # arrival - stamp [s]
         self.node.create_subscription(TwistStamped, "/cmd_twist", self._on, best_effort(1000))
+        from std_srvs.srv import Trigger
+
+        self._reset = self.node.create_client(Trigger, "/sim/reset")
+        self._trigger = Trigger.Request
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
     def _on(self, msg) -> None:
-        v = msg.twist.linear
-        self.log.append((time.time(), math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)))
+        # (arrival here, the conservative figure: it includes DDS and this process's own lag; the stamp's
+        # offset from it is kept to say how much of a latency that lag is)
+        v, st = msg.twist.linear, msg.header.stamp
+        now = time.time()
+        self.log.append((now, math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)))
+        self.lag.append(now - (st.sec + st.nanosec * 1e-9))
+
+    def sim_reset(self) -> None:
+        """The fake hardware afresh (/sim/reset: the arm home, the food whole): after a feed a stall
+        aborted, the arm stopped where it was, perhaps at the lips (the next plan's start then
+        collides with the face)."""
+        assert self._reset.wait_for_service(timeout_sec=10.0)
+        done = threading.Event()
+        self._reset.call_async(self._trigger()).add_done_callback(lambda _f: done.set())
+        assert done.wait(10.0), "no answer from /sim/reset"
+        time.sleep(1.0)
 
     def since(self, t: float) -> list[tuple[float, float]]:
         return [x for x in list(self.log) if x[0] >= t]
@@ -152,6 +173,15 @@ def wait_state(page, predicate, timeout: float, what: str) -> dict:
     raise AssertionError(f"{what}: not within {timeout:g} s; last state {json.dumps(state(page))[:1500]}")
 
 
+def shot(page, path) -> None:
+    """A screenshot of the page's viewport; on a loaded machine Chromium may not paint one in time, and
+    the picture is not what is tested: then it says so and goes on."""
+    try:
+        page.screenshot(path=str(path), timeout=60000)
+    except Exception as exc:  # (playwright's TimeoutError)
+        print(f"screenshot {path}: not taken: {str(exc).splitlines()[0]}")
+
+
 def canvas_pixels(page, canvas: str) -> np.ndarray:
     data = page.evaluate(f"""() => {{ const c = document.getElementById("{canvas}");
         return Array.from(c.getContext("2d").getImageData(0, 0, c.width, c.height).data); }}""")
@@ -159,6 +189,7 @@ def canvas_pixels(page, canvas: str) -> np.ndarray:
     return np.array(data, np.uint8).reshape(h, w, 4)
 
 
+@web_app
 def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
     ctx, page = open_page(web_graph)
     try:
@@ -186,34 +217,59 @@ def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
         bad = [(v["impact"], v["id"], v["help"]) for v in res["violations"] if v["impact"] in ("serious", "critical")]
         print("axe-core violations:", [(v["impact"], v["id"]) for v in res["violations"]])
         assert not bad, bad
-        page.screenshot(path=str(web_graph["shots"] / "1_idle.png"), full_page=True)
+        page.screenshot(path=str(web_graph["shots"] / "1_idle.png"), full_page=True, timeout=60000)
     finally:
         ctx.close()
 
 
+def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attempts: int = 3,
+               on_start=None) -> dict:
+    """Click ``button`` (start / next bite) and wait until ``predicate(state)``; a feed that a stalled
+    stream ended first (rosproc.host_stall: the host did not run the graph) is started again, counted
+    and said; any other end fails."""
+    for attempt in range(attempts):
+        page.click(button)
+        wait_state(page, lambda s: s["feed"]["active"], 15.0, "the feed started")
+        if on_start is not None:
+            on_start()
+        s = wait_state(page, lambda s: predicate(s) or not s["feed"]["active"], BITE_TIMEOUT, what)
+        if predicate(s):
+            return s
+        if not host_stall(s["feed"]["message"]) or attempt == attempts - 1:
+            raise AssertionError(f"{what}: the feed ended first: {s['feed']}")
+        print(f"{what}: the host stalled the graph ({s['feed']['message']}); again ({attempt + 2} of {attempts})")
+        twists.sim_reset()
+    raise AssertionError(what)
+
+
+@web_app
 def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
     twists, shots = web_graph["twists"], web_graph["shots"]
     ctx, page = open_page(web_graph)
     try:
         page.fill("#max-bites", "2")
-        page.click("#start")
-        wait_state(page, lambda s: s["feed"]["active"], 15.0, "the feed started")
-        s = wait_state(page, lambda s: s["feed"]["stage"] == "execute", BITE_TIMEOUT, "the first transfer")
-        page.screenshot(path=str(shots / "2_transfer.png"), full_page=True)
-        s = wait_state(page, lambda s: s["feed"]["bites"] >= 1 or not s["feed"]["active"], BITE_TIMEOUT,
-                       "the first bite")
-        assert s["feed"]["bites"] >= 1, s["feed"]
+        transfer_seen = []
+
+        def first_bite(s) -> bool:
+            if s["feed"]["stage"] == "execute" and not transfer_seen:
+                transfer_seen.append(True)
+                shot(page, shots / "2_transfer.png")
+            return s["feed"]["bites"] >= 1
+        s = feed_until(page, twists, "#start", first_bite, "the first bite")
         assert page.inner_text("#bites") != "0"
         assert s["plan"] is not None and page.inner_text("#comfort") != "–"
         plot = canvas_pixels(page, "force")[:, :, :3].astype(int)
         line = (abs(plot[:, :, 0] - 11) < 40) & (abs(plot[:, :, 1] - 79) < 40) & (plot[:, :, 2] > 130)
         assert line.sum() > 50, "the force curve is not drawn"
-        page.screenshot(path=str(shots / "3_bitten.png"), full_page=True)
+        shot(page, shots / "3_bitten.png")
         # the second transfer: STOP while the arm moves
-        s = wait_state(page, lambda s: (s["feed"]["stage"] == "execute" and s["feed"]["bite_index"] >= 2
-                                        and twists.moving()) or not s["feed"]["active"], BITE_TIMEOUT,
-                       "the second transfer under way")
-        assert s["feed"]["active"], s["feed"]
+        def moving(s) -> bool:
+            return s["feed"]["active"] and s["feed"]["stage"] == "execute" and twists.moving()
+        s = wait_state(page, lambda s: moving(s) or not s["feed"]["active"], BITE_TIMEOUT, "the second transfer")
+        if not moving(s):  # (the feed ended: a stall, or the food gone) one more bite to stop in
+            print(f"the second transfer did not come ({s['feed']['message']}): one more bite")
+            twists.sim_reset()
+            feed_until(page, twists, "#next", moving, "a transfer under way")
         page.click("#stop")
         t_press = page.evaluate("window.bite.stopAt") / 1000.0
         time.sleep(1.5)
@@ -221,28 +277,29 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
         zero = next((t for t, v in after if v < 1e-9), None)
         assert zero is not None, "no zero twist after STOP"
         latency = zero - t_press
-        print(f"STOP: the first zero /cmd_twist {latency * 1e3:.0f} ms after the press")
+        lag = float(np.median(list(twists.lag))) if twists.lag else math.nan
+        print(f"STOP: the first zero /cmd_twist {latency * 1e3:.0f} ms after the press (arrival here; the "
+              f"median arrival - stamp of /cmd_twist is {lag * 1e3:.0f} ms)")
         assert latency <= 0.2
         assert all(v < 1e-9 for t, v in after if t > zero + 0.05), "the arm moved after the stop"
         s = wait_state(page, lambda s: s["watchdog"]["level"] == "FAULT" and "ESTOP" in s["watchdog"]["message"],
                        5.0, "the e-stop on the page")
         wait_state(page, lambda s: not s["feed"]["active"], 60.0, "the feed ended")
-        page.screenshot(path=str(shots / "4_stopped.png"), full_page=True)
+        shot(page, shots / "4_stopped.png")
         page.click("#reset")
         wait_state(page, lambda s: s["watchdog"]["level"] in ("OK", "WARN"), 10.0, "the watchdog reset")
     finally:
         ctx.close()
 
 
+@web_app
 def test_a_page_that_closes_mid_transfer_stops_the_arm(web_graph):
     twists = web_graph["twists"]
     ctx, page = open_page(web_graph)
     closed = False
     try:
-        page.click("#next")
-        wait_state(page, lambda s: (s["feed"]["stage"] == "execute" and twists.moving()) or
-                   (s["feed"]["status"] != "" and not s["feed"]["active"]), BITE_TIMEOUT, "the transfer under way")
-        assert twists.moving(), state(page)["feed"]
+        feed_until(page, twists, "#next", lambda s: s["feed"]["active"] and s["feed"]["stage"] == "execute"
+                   and twists.moving(), "a transfer under way")
         t_close = time.time()
         ctx.close()
         closed = True

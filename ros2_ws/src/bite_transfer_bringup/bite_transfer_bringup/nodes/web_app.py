@@ -73,6 +73,8 @@ class WebApp(Node):
                                 ("/mouth_state", MouthState, best_effort(5)),
                                 ("/food_geometry", FoodGeometry, LATCHED)):
             self.create_subscription(typ, topic, self._keep(topic), qos)
+        # (reliable as the camera offers it, core ros/qos.IMAGES: a best-effort reader got no frame at all here,
+        # the 230 kB frames being fragments on the wire)
         self.create_subscription(Image, "/camera/color/image_raw", self._on_image, IMAGES)
         self.create_subscription(DiagnosticArray, "/watchdog/status", self._on_watchdog, best_effort(5))
         self.create_subscription(BitePlan, "/bite_plan", self._on_plan, LATCHED)
