@@ -48,19 +48,21 @@ def free_port() -> int:
 
 
 class TwistLog:
-    """(wall time of arrival, |v| [m/s]) of every /cmd_twist, from this process's own node."""
+    """(stamp [s, the wall clock the admittance stamps with], |v| [m/s]) of every /cmd_twist, from this
+    process's own node: the bytes taken from the reader's history 20 times a second (core ros/polling,
+    ros/cdr: a Python callback per message at 500 Hz fell 1.5 s behind next to the browser's driver)."""
 
     def __init__(self, rclpy):
+        from bite_transfer_core.ros.polling import PolledSubscription
         from bite_transfer_core.ros.qos import best_effort
         from geometry_msgs.msg import TwistStamped
         from rclpy.executors import SingleThreadedExecutor
-
-        self.node = rclpy.create_node("web_app_test")
-        self.log: deque = deque(maxlen=20000)
-        self.lag: deque = deque(maxlen=2000)  # arrival - stamp [s]
-        self.node.create_subscription(TwistStamped, "/cmd_twist", self._on, best_effort(1000))
         from std_srvs.srv import Trigger
 
+        self.node = rclpy.create_node("web_app_test")
+        self.log: deque = deque(maxlen=50000)
+        self._sub = PolledSubscription(self.node, TwistStamped, "/cmd_twist", best_effort(1000), raw=True)
+        self.node.create_timer(0.05, self._drain)
         self._reset = self.node.create_client(Trigger, "/sim/reset")
         self._trigger = Trigger.Request
         self.executor = SingleThreadedExecutor()
@@ -68,13 +70,15 @@ class TwistLog:
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
-    def _on(self, msg) -> None:
-        # (arrival here, the conservative figure: it includes DDS and this process's own lag; the stamp's
-        # offset from it is kept to say how much of a latency that lag is)
-        v, st = msg.twist.linear, msg.header.stamp
-        now = time.time()
-        self.log.append((now, math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)))
-        self.lag.append(now - (st.sec + st.nanosec * 1e-9))
+    def _drain(self) -> None:
+        from bite_transfer_core.ros.cdr import decode_stamped6
+
+        for data in self._sub.take_all():
+            try:
+                sec, nsec, _, v = decode_stamped6(data)
+            except ValueError:
+                continue
+            self.log.append((sec + nsec * 1e-9, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)))
 
     def sim_reset(self) -> None:
         """The fake hardware afresh (/sim/reset: the arm home, the food whole): after a feed a stall
@@ -277,9 +281,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
         zero = next((t for t, v in after if v < 1e-9), None)
         assert zero is not None, "no zero twist after STOP"
         latency = zero - t_press
-        lag = float(np.median(list(twists.lag))) if twists.lag else math.nan
-        print(f"STOP: the first zero /cmd_twist {latency * 1e3:.0f} ms after the press (arrival here; the "
-              f"median arrival - stamp of /cmd_twist is {lag * 1e3:.0f} ms)")
+        print(f"STOP: the first zero /cmd_twist {latency * 1e3:.0f} ms after the press (by its stamp)")
         assert latency <= 0.2
         assert all(v < 1e-9 for t, v in after if t > zero + 0.05), "the arm moved after the stop"
         s = wait_state(page, lambda s: s["watchdog"]["level"] == "FAULT" and "ESTOP" in s["watchdog"]["message"],
