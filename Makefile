@@ -62,12 +62,7 @@ lint: setup
 	$(ENV) && ruff check $(ROOT)
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
-py# The web app in a real browser against the feeding graph (issue 16; about 6 min; left out of `make test`
-# until it holds on two loaded cores: see tests/test_web_app.py).
-test-web: setup
-	$(ENV) && python -m pytest $(ROOT)/tests/test_web_app.py $(WS)/src/bite_transfer_bringup/test/test_web.py
-
-test: setup
+pytest: setup
 	$(ENV) && python -m pytest -m "not feeding_demo and not web_app" $(PYTEST_DIRS)
 
 # The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 90 s).
@@ -84,6 +79,11 @@ test-perception: setup
 # `make test` until the mouth tracking behind the fork holds on two cores: see tests/test_feeding_graph.py).
 test-feeding: setup
 	$(ENV) && python -m pytest -m feeding_demo $(ROOT)/tests/test_feeding_graph.py
+
+# The web app in a real browser against the feeding graph (issue 16; about 6 min; left out of `make test`
+# until it holds on two loaded cores: see tests/test_web_app.py).
+test-web: setup
+	$(ENV) && python -m pytest $(ROOT)/tests/test_web_app.py $(WS)/src/bite_transfer_bringup/test/test_web.py
 
 test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
