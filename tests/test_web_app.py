@@ -5,10 +5,10 @@ separate processes over DDS).
 * The page loads; the camera image updates with the mouth drawn on it; the watchdog's state
   shows; the page updates twice a second or more; axe-core (vendored, tests/vendor) finds no serious or
   critical violation; the STOP button is the first control reached by the keyboard.
-* "Start feeding" leads to a bite (the bite count rises) with the plan's costs and the force plot
-  drawn; STOP during the next transfer stops the arm: the first zero twist on /cmd_twist within
-  200 ms of the press, nothing but zeros after; the watchdog's ESTOP shows, and "Reset after a
-  fault" clears it.
+* "Start feeding" with a carrot chosen puts a whole carrot on the fork and leads to a bite (the bite
+  count rises) with the plan's costs and the force plot drawn; STOP during the next transfer stops
+  the arm: the first zero twist on /cmd_twist within 200 ms of the press, nothing but zeros after;
+  the watchdog's ESTOP shows, and "Reset after a fault" clears it.
 * A browser that closes mid-transfer stops the arm (stop_on_disconnect).
 * A web_app with a token refuses a page, the API and a socket without it; bad commands are refused
   naming the field; a socket from a foreign origin is refused.
@@ -252,6 +252,8 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
     ctx, page = open_page(web_graph)
     try:
         page.fill("#max-bites", "2")
+        wait_state(page, lambda s: s["food_choice"], 10.0, "the food to choose (fake_hardware's /sim/set_food)")
+        page.select_option("#food", "carrot")  # a whole carrot put on the fork at the start
         transfer_seen = []
 
         def first_bite(s) -> bool:
@@ -260,6 +262,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
                 shot(page, shots / "2_transfer.png")
             return s["feed"]["bites"] >= 1
         s = feed_until(page, twists, "#start", first_bite, "the first bite")
+        assert any("a carrot of" in e["text"] for e in s["events"]), s["events"]
         assert page.inner_text("#bites") != "0"
         assert s["plan"] is not None and page.inner_text("#comfort") != "–"
         plot = canvas_pixels(page, "force")[:, :, :3].astype(int)
@@ -360,6 +363,12 @@ def test_the_token_the_commands_and_the_origin_are_checked(tmp_path):
         assert status("/api/state?token=s3cret")[0] == 200
         code, reply = status("/api/command?token=s3cret", b'{"type": "start", "max_bites": 500}')
         assert code == 400 and "max_bites" in reply["message"]
+        code, reply = status("/api/command?token=s3cret", b'{"type": "start", "food": "pizza"}')
+        assert code == 400 and "food" in reply["message"]
+        # (no fake_hardware on this domain: no food to choose, and the page is told so)
+        code, reply = status("/api/command?token=s3cret", b'{"type": "start", "food": "carrot"}')
+        assert code == 400 and "no food service" in reply["message"], reply
+        assert status("/api/state?token=s3cret")[1]["food_choice"] is False
         code, reply = status("/api/command?token=s3cret", b'{"type": "publish", "topic": "/cmd_twist"}')
         assert code == 400 and "type" in reply["message"]
         code, reply = status("/api/command?token=s3cret", b"x" * 5000)

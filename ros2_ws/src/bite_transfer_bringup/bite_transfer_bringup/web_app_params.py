@@ -39,6 +39,12 @@ def _token(value: str) -> str | None:
     return None
 
 
+def _service(value: str) -> str | None:
+    if value and not (value.startswith("/") and len(value) <= 255 and all(c.isalnum() or c in "/_" for c in value)):
+        return f"food_service: an absolute service name or empty, got {value!r}"
+    return None
+
+
 SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("host", "str", "127.0.0.1", "address to serve the page on (beyond loopback is the user's explicit "
              "choice: then set a token)", read_only=True, constraint="an address or name", validator=_host),
@@ -48,6 +54,9 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              constraint=f"at most {MAX_TOKEN} printable characters, no spaces", validator=_token),
     ParamDef("stop_on_disconnect", "bool", True, "when the page that started a feed disconnects mid-feed: the "
              "e-stop and a cancel"),
+    ParamDef("food_service", "str", "/sim/set_food", "SetFood service that puts the food the page chooses on the "
+             "fork (fake_hardware's); empty: none (a real arm: the page feeds what is on the fork)", read_only=True,
+             constraint="a service name or empty", validator=_service),
     ParamDef("update_rate", "float", 10.0, "state updates sent to each page", "Hz", range=Range(1.0, 50.0)),
     ParamDef("camera_rate", "float", 5.0, "camera frames sent to each page at most", "Hz", range=Range(0.5, 30.0)),
     ParamDef("jpeg_quality", "int", 80, "JPEG quality of the camera frames", range=Range(10, 100)),

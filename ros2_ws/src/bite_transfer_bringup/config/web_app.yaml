@@ -12,6 +12,8 @@ web_app:
     token: ""
     # when the page that started a feed disconnects mid-feed: the e-stop and a cancel
     stop_on_disconnect: true
+    # SetFood service that puts the food the page chooses on the fork (fake_hardware's); empty: none (a real arm: the page feeds what is on the fork); a service name or empty; read-only (set at start)
+    food_service: "/sim/set_food"
     # state updates sent to each page [Hz]; in [1, 50]
     update_rate: 10.0
     # camera frames sent to each page at most [Hz]; in [0.5, 30]

@@ -27,6 +27,8 @@ def test_valid_commands():
     c = parse_command({"type": "start", "method": "comfort", "max_bites": 3, "preference": 0.0})
     assert (c.type, c.method, c.max_bites, c.weights) == ("start", "comfort", 3, PREFERENCE_STOPS[0][2])
     assert parse_command({"type": "next_bite"}).max_bites == 1
+    assert parse_command({"type": "start"}).food == ""  # the food on the fork as it is
+    assert parse_command({"type": "start", "food": "strawberry"}).food == "strawberry"
     assert parse_command({"type": "stop"}).type == "stop"
     assert parse_command({"type": "reset"}).type == "reset"
 
@@ -38,6 +40,8 @@ def test_valid_commands():
     ({"type": "start", "max_bites": 2.5}, "max_bites"), ({"type": "start", "max_bites": True}, "max_bites"),
     ({"type": "start", "preference": 1.5}, "preference"), ({"type": "start", "preference": math.nan}, "preference"),
     ({"type": "start", "preference": "high"}, "preference"), ({"type": "next_bite", "max_bites": 3}, "max_bites"),
+    ({"type": "start", "food": "pizza"}, "food"), ({"type": "start", "food": ["carrot"]}, "food"),
+    ({"type": "next_bite", "food": "carrot"}, "food"),
 ])
 def test_bad_commands_are_refused_naming_the_field(obj, field):
     with pytest.raises(CommandError, match=field):
@@ -85,6 +89,9 @@ def test_the_snapshot_is_json_and_keeps_10_s_of_force():
     assert snap["plan"]["comfort"] == 0.05 and snap["camera"] is None
     s.set_feedback("back_out", "", 1, 6e-6)
     assert s.snapshot()["feed"]["bites"] == 1
+    assert s.snapshot()["food_choice"] is False
+    s.set_food_choice(True)
+    assert s.snapshot()["food_choice"] is True
 
 
 @pytest.mark.parametrize("host, ok", [("127.0.0.1", True), ("localhost", True), ("::1", True),
@@ -97,9 +104,10 @@ def test_the_parameters_have_physical_bounds():
     from bite_transfer_core.parameters import check
 
     assert defaults(wp.SCHEMA)["host"] == "127.0.0.1" and defaults(wp.SCHEMA)["port"] == 8080
-    for name, bad in (("port", 70000), ("update_rate", 0.0), ("token", "a b"), ("host", ""), ("camera_rate", 100.0)):
+    for name, bad in (("port", 70000), ("update_rate", 0.0), ("token", "a b"), ("host", ""), ("camera_rate", 100.0),
+                      ("food_service", "sim/set_food"), ("food_service", "/sim/set food")):
         assert check(wp.SCHEMA, name, bad) is not None, name
-    assert check(wp.SCHEMA, "port", 0) is None
+    assert check(wp.SCHEMA, "port", 0) is None and check(wp.SCHEMA, "food_service", "") is None
 
 
 def test_the_shipped_config_is_the_schema_s():

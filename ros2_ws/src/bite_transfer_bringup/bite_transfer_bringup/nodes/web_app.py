@@ -28,6 +28,7 @@ from bite_transfer_core.ros.qos import IMAGES, LATCHED, best_effort
 from bite_transfer_core.transforms import pose_to_matrix
 from bite_transfer_msgs.action import Feed
 from bite_transfer_msgs.msg import BitePlan, FoodGeometry, MouthState
+from bite_transfer_msgs.srv import SetFood
 from bite_transfer_perception.camera_extrinsics import t_base_camera
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
@@ -86,6 +87,8 @@ class WebApp(Node):
         self._feed = ActionClient(self, Feed, "/feed")
         self._estop = self.create_client(Trigger, "/watchdog/estop")
         self._reset = self.create_client(Trigger, "/watchdog/reset")
+        self._set_food = self.create_client(SetFood, v["food_service"]) if v["food_service"] else None
+        self.create_timer(1.0, self._check_food_service)
         cfg = ServerConfig(v["host"], v["port"], v["token"], v["stop_on_disconnect"], v["update_rate"],
                            v["camera_rate"])
         self.server = WebServer(self.state, self, cfg, log=self.get_logger().warning)
@@ -150,6 +153,9 @@ class WebApp(Node):
             except ValueError:
                 pass
 
+    def _check_food_service(self) -> None:
+        self.state.set_food_choice(self._set_food is not None and self._set_food.service_is_ready())
+
     def _on_watchdog(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             if st.name == "watchdog":
@@ -197,8 +203,16 @@ class WebApp(Node):
     def _start(self, cmd: Command) -> tuple[bool, str]:
         if self.state.snapshot()["feed"]["active"]:
             return False, "a feed is running: stop it first"
+        if cmd.food and (self._set_food is None or not self._set_food.service_is_ready()):
+            return False, ("food: no food service (food_service parameter): on a real arm, put the food on the "
+                           "fork and start with \"the food on the fork\"")
         if not self._feed.server_is_ready():
             return False, "the feeding coordinator's /feed is not available"
+        food = ""
+        if cmd.food:
+            ok, food = self._put_food(cmd.food)
+            if not ok:
+                return False, food
         goal = Feed.Goal(max_bites=cmd.max_bites, method=cmd.method)
         goal.weights.beta_e, goal.weights.beta_c, goal.weights.gamma_c = cmd.weights
         handle = wait_future(self._feed.send_goal_async(goal), 5.0)
@@ -209,7 +223,23 @@ class WebApp(Node):
         self.state.start_feed()
         handle.get_result_async().add_done_callback(self._on_result)
         w = ", ".join(f"{x:.3g}" for x in cmd.weights)
-        return True, f"feeding: {cmd.max_bites} bite(s), method {cmd.method}, weights ({w})"
+        return True, f"feeding{' ' + food if food else ''}: {cmd.max_bites} bite(s), method {cmd.method}, " \
+                     f"weights ({w})"
+
+    def _put_food(self, food_type: str) -> tuple[bool, str]:
+        """A whole ``food_type`` on the fork at its usual pose (fake_hardware's food_service): (ok, what)."""
+        from bite_transfer_control.ros.control_graph import pose_msg
+        from bite_transfer_control.sim.scene_render import default_t_fork_food
+        from bite_transfer_core.geometry.foods import make_food
+
+        req = SetFood.Request(food_type=food_type)
+        req.pose_on_fork = pose_msg(default_t_fork_food(make_food(food_type).extents))
+        res = wait_future(self._set_food.call_async(req), 5.0)
+        if res is None:
+            return False, "food: no answer from the food service within 5 s"
+        if res.status != SetFood.Response.SUCCESS:
+            return False, f"food: {res.message}"
+        return True, res.message
 
     def _on_result(self, future) -> None:
         r = future.result().result

@@ -6,8 +6,9 @@ Only these commands exist (no generic topic or service bridge):
 ``type``       fields                                          what the node does
 =============  ==============================================  ====================================
 ``start``      ``method`` (METHODS), ``max_bites`` [1, 50],    a /feed goal with those and the
-               ``preference`` [0, 1] (0 high comfort, 0.5      weights of the preference
-               Table II, 1 high efficiency)
+               ``preference`` [0, 1] (0 high comfort, 0.5      weights of the preference; with a
+               Table II, 1 high efficiency), ``food``          food, first that food on the fork
+               (FOODS; "" = what is on the fork)               (/sim/set_food: fake_hardware only)
 ``next_bite``  ``method``, ``preference`` (as ``start``)       a /feed goal of one bite
 ``stop``       (none)                                          /watchdog/estop (the arm stops and
                                                                stays stopped), then cancels the feed
@@ -24,14 +25,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from bite_transfer_core.geometry.foods import FOOD_TYPES
+
 METHODS = ("ce", "comfort", "efficiency", "distance", "fixed")  # the feeding coordinator's (and planner's)
+FOODS = ("",) + FOOD_TYPES  # "" = the food on the fork as it is
 MAX_BITES = 50  # the Feed action's bound
 MAX_COMMAND_BYTES = 1024  # a command is a few fields: anything longer is refused unread
 # The preference slider's stops: Table III's regimes (evaluation/trials.REGIMES), (beta_E, beta_C, gamma_C).
 PREFERENCE_STOPS = ((0.0, "high comfort", (0.1, 50.0, 50.0)),
                     (0.5, "comfort + efficiency (Table II)", (1.0, 10.0, 10.0)),
                     (1.0, "high efficiency", (10.0, 1.0, 1.0)))
-FIELDS = {"start": {"type", "method", "max_bites", "preference"}, "next_bite": {"type", "method", "preference"},
+FIELDS = {"start": {"type", "method", "max_bites", "preference", "food"}, "next_bite": {"type", "method", "preference"},
           "stop": {"type"}, "reset": {"type"}}
 
 
@@ -45,6 +49,7 @@ class Command:
     method: str = "ce"
     max_bites: int = 0
     preference: float = 0.5
+    food: str = ""
 
     @property
     def weights(self) -> tuple[float, float, float]:
@@ -87,9 +92,11 @@ def parse_command(obj) -> Command:
     if isinstance(preference, bool):
         raise CommandError(f"preference: must be a number in [0, 1], got {preference!r}")
     preference_weights(preference)  # (its bound)
-    max_bites = 1
+    max_bites, food = 1, obj.get("food", "")
+    if food not in FOODS:
+        raise CommandError(f"food: one of {', '.join(FOODS[1:])} or \"\" (the food on the fork), got {food!r}")
     if kind == "start":
         max_bites = obj.get("max_bites", 5)
         if isinstance(max_bites, bool) or not isinstance(max_bites, int) or not 1 <= max_bites <= MAX_BITES:
             raise CommandError(f"max_bites: an integer in [1, {MAX_BITES}], got {max_bites!r}")
-    return Command(kind, method, int(max_bites), float(preference))
+    return Command(kind, method, int(max_bites), float(preference), food)

@@ -76,6 +76,7 @@ class PageState:
         self.overlay: dict = {}
         self.events: deque = deque(maxlen=8)  # (wall time, text) of command results
         self.twist = {"speed": 0.0, "t": None}
+        self.food_choice = False  # whether the page may choose the food (a food service is there)
         self.viewers = 0  # pages connected (the node makes camera JPEGs only while one is)
 
     # ---- writers (the node)
@@ -129,6 +130,10 @@ class PageState:
         with self.lock:
             self.events.append((time.time(), text))
 
+    def set_food_choice(self, available: bool) -> None:
+        with self.lock:
+            self.food_choice = bool(available)
+
     def viewer(self, delta: int) -> None:
         with self.lock:
             self.viewers = max(0, self.viewers + delta)
@@ -155,6 +160,7 @@ class PageState:
                                                           **self.overlay},
                    "arm": {"speed": self.twist["speed"],
                            "age": None if self.twist["t"] is None else round(now - self.twist["t"], 3)},
+                   "food_choice": self.food_choice,
                    "events": [{"t": t, "text": text} for t, text in self.events]}
         return out
 

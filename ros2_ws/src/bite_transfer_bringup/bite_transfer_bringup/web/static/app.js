@@ -104,6 +104,10 @@
     $("comfort").textContent = s.plan ? fmt(s.plan.comfort, 3) : "–";
     $("efficiency").textContent = s.plan ? fmt(s.plan.efficiency, 3) : "–";
     $("start").disabled = f.active;
+    $("food").disabled = f.active || !s.food_choice;
+    if (!s.food_choice) $("food").value = "";
+    $("food-note").textContent = s.food_choice ? "A whole piece of the chosen food is put on the (simulated) fork at the start."
+      : "This arm feeds what is on the fork: put the food on it, then start.";
     $("next").disabled = f.active;
     const wd = s.watchdog, lvl = $("watchdog-level");
     lvl.textContent = wd.level;
@@ -147,7 +151,10 @@
 
   function feedCommand(type) {
     const cmd = { type, method: $("method").value, preference: Number($("preference").value) / 100 };
-    if (type === "start") cmd.max_bites = Math.round(Number($("max-bites").value));
+    if (type === "start") {
+      cmd.max_bites = Math.round(Number($("max-bites").value));
+      cmd.food = $("food").value;
+    }
     send(cmd);
   }
 
