@@ -12,3 +12,44 @@ if "BITE_TRANSFER_TEST_DOMAIN" not in os.environ:
 os.environ["ROS_DOMAIN_ID"] = os.environ["BITE_TRANSFER_TEST_DOMAIN"]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+# ---- the host's share of this machine's CPUs (a shared VM): how much time its hypervisor took
+# ("steal", /proc/stat) during each failed test and during the whole run, so that a timing failure
+# on a contended host can be told from a regression (the figure goes into the failure's report).
+import pytest  # noqa: E402
+
+
+def _cpu_times() -> tuple[float, float] | None:
+    """(steal, total) jiffies of all CPUs since boot; None where /proc/stat has no steal column."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [float(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7], sum(fields[:8])) if len(fields) >= 8 else None
+
+
+def _steal_since(start) -> str:
+    now = _cpu_times()
+    if start is None or now is None or now[1] <= start[1]:
+        return "unknown"
+    return f"{100.0 * (now[0] - start[0]) / (now[1] - start[1]):.0f} % of the CPU time"
+
+
+_RUN_START = _cpu_times()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    if call.when == "setup":
+        item._steal_start = _cpu_times()
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed:
+        steal = _steal_since(getattr(item, "_steal_start", None))
+        report.sections.append(("host", f"the hypervisor took (steal) {steal} from setup to this phase of the test"))
+
+
+def pytest_terminal_summary(terminalreporter):
+    terminalreporter.write_line(f"host: the hypervisor took (steal) {_steal_since(_RUN_START)} during this run")
