@@ -40,10 +40,13 @@ def _steal_since(start) -> str:
 _RUN_START = _cpu_times()
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    item._steal_start = _cpu_times()
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
-    if call.when == "setup":
-        item._steal_start = _cpu_times()
     outcome = yield
     report = outcome.get_result()
     if report.failed:

@@ -32,7 +32,10 @@
 # off here: in two runs with it, the transfer then did not reach its goal); at the goal the
 # follower holds the fork relative to the mouth while the person bites (the coordinator's
 # hold_at_goal); the planner and the food fit at a higher niceness than the camera and the tracker.
-ready_timeout: 90.0   # [s] every node must be up (in the ROS graph) within this
+# [s] every node must be up (in the ROS graph) within this: all nine came up in 70 s on two cores with
+# 12-27 % of the CPU time taken by the hypervisor (steal), food_perception (nice 5, importing open3d:
+# 2.4 s alone) last behind the simulation's 500 Hz loop and camera at SCHED_FIFO; one start took over 90 s
+ready_timeout: 180.0
 
 nodes:
   - name: fake_hardware

@@ -37,7 +37,7 @@ def mouth(**more) -> dict:
 def test_the_shipped_graph_parses_with_its_types():
     spec = g.parse_graph(GRAPH_YAML)
     assert spec.names == FEEDING
-    assert spec.ready_timeout == 90.0 and spec.stop_timeout == g.DEFAULT_STOP_TIMEOUT
+    assert spec.ready_timeout == 180.0 and spec.stop_timeout == g.DEFAULT_STOP_TIMEOUT
     hw = spec.node("fake_hardware")
     assert hw.parameters == {"camera_rate": 5.0, "camera_width": 320, "camera_height": 240, "camera_fx": 307.5,
                              "camera_fy": 307.5, "camera_cx": 159.5, "camera_cy": 119.5, "camera_priority": 30,
