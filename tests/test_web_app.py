@@ -34,7 +34,10 @@ from rosproc import ROOT, host_stall, process
 
 # The tests on the graph are marked web_app: `make test-web` runs them; `make test` leaves them out until
 # they hold on two loaded cores (the graph's streams stall there and end feeds before what is tested).
+# (their timeout covers the graph's start in the first one's setup: 70-180 s on two contended cores)
 web_app = pytest.mark.web_app
+long_timeout = pytest.mark.timeout(1200)
+AXE_TIMEOUT = 120.0  # [s] axe-core's run on a page redrawn 10 times a second by a starved renderer
 DOMAIN = 1 + (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 70) % 101
 CHROMIUM = "/usr/lib/chromium/chromium"
 AXE = os.path.join(ROOT, "tests", "vendor", "axe-core", "axe.min.js")
@@ -194,6 +197,7 @@ def canvas_pixels(page, canvas: str) -> np.ndarray:
 
 
 @web_app
+@long_timeout
 def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
     ctx, page = open_page(web_graph)
     try:
@@ -217,7 +221,10 @@ def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
         page.keyboard.press("Tab")
         assert page.evaluate("document.activeElement.id") == "stop"
         page.add_script_tag(path=AXE)
-        res = page.evaluate("() => axe.run(document, {resultTypes: ['violations']})")
+        print("axe-core: running")
+        res = page.evaluate(f"""() => Promise.race([axe.run(document, {{resultTypes: ['violations']}}),
+            new Promise((_, no) => setTimeout(() => no(new Error("axe-core: no result in {AXE_TIMEOUT:g} s")),
+                                             {AXE_TIMEOUT * 1e3:.0f}))])""")
         bad = [(v["impact"], v["id"], v["help"]) for v in res["violations"] if v["impact"] in ("serious", "critical")]
         print("axe-core violations:", [(v["impact"], v["id"]) for v in res["violations"]])
         assert not bad, bad
@@ -247,6 +254,7 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
 
 
 @web_app
+@long_timeout
 def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
     twists, shots = web_graph["twists"], web_graph["shots"]
     ctx, page = open_page(web_graph)
@@ -298,6 +306,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
 
 
 @web_app
+@long_timeout
 def test_a_page_that_closes_mid_transfer_stops_the_arm(web_graph):
     twists = web_graph["twists"]
     ctx, page = open_page(web_graph)
