@@ -41,6 +41,7 @@ def graph_pids() -> set[int]:
 
 
 @pytest.mark.feeding_demo
+@pytest.mark.timeout(900)  # (the demo's own bound is 600 s; pytest's 300 s default cut a slow run short)
 def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
     before = graph_pids()
     out = tmp_path / "demo"

@@ -243,9 +243,16 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
         wait_state(page, lambda s: s["feed"]["active"], 15.0, "the feed started")
         if on_start is not None:
             on_start()
-        s = wait_state(page, lambda s: predicate(s) or not s["feed"]["active"], BITE_TIMEOUT, what)
-        if predicate(s):
-            return s
+        hit: list = []  # (the predicate may read the time, e.g. TwistLog.moving: judged once per state)
+
+        def done(s) -> bool:
+            if predicate(s):
+                hit.append(s)
+                return True
+            return not s["feed"]["active"]
+        s = wait_state(page, done, BITE_TIMEOUT, what)
+        if hit:
+            return hit[0]
         if not host_stall(s["feed"]["message"]) or attempt == attempts - 1:
             raise AssertionError(f"{what}: the feed ended first: {s['feed']}")
         print(f"{what}: the host stalled the graph ({s['feed']['message']}); again ({attempt + 2} of {attempts})")
@@ -272,7 +279,10 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
         s = feed_until(page, twists, "#start", first_bite, "the first bite")
         assert any("a carrot of" in e["text"] for e in s["events"]), s["events"]
         assert page.inner_text("#bites") != "0"
-        assert s["plan"] is not None and page.inner_text("#comfort") != "–"
+        # (the planner, at nice 10 behind the loops, the camera and the browser, publishes /bite_plan after its
+        # answer: on two saturated cores that came after the bite; its costs on the page are what is tested)
+        s = wait_state(page, lambda s: s["plan"] is not None, 120.0, "the plan's costs (/bite_plan)")
+        assert page.inner_text("#comfort") != "–"
         plot = canvas_pixels(page, "force")[:, :, :3].astype(int)
         line = (abs(plot[:, :, 0] - 11) < 40) & (abs(plot[:, :, 1] - 79) < 40) & (plot[:, :, 2] > 130)
         assert line.sum() > 50, "the force curve is not drawn"

@@ -45,7 +45,7 @@ nodes:
     # the camera at 320x240 (the D435 model's intrinsics halved) and 5 Hz on two cores (640x480 is 4x the render, the transport and the
     # tracker's and the fit's work: frames then reached the tracker 1-1.5 s late while the planner ran)
     parameters: {camera_rate: 5.0, camera_width: 320, camera_height: 240, camera_fx: 307.5, camera_fy: 307.5,
-                 camera_cx: 159.5, camera_cy: 119.5, camera_priority: 30, head_motion_amplitude: [0.0, 0.01, 0.005], head_motion_period: 20.0}
+                 camera_cx: 159.5, camera_cy: 119.5, camera_priority: 44, head_motion_amplitude: [0.0, 0.01, 0.005], head_motion_period: 20.0}
     realtime: 45
 
   - name: ft_compensator
@@ -87,7 +87,12 @@ nodes:
     executable: mouth_tracker
     parameter_files: ["$(find-pkg-share bite_transfer_perception)/config/mouth_tracker.yaml"]
     parameters: {camera_rate: 5.0, frame_timeout: 1.0, occlusion_bridge: 2.0, max_innovation: 0.012}
-    realtime: 30   # the mouth is a safety stream (the follower and the watchdog stop on its silence); 5 ms a frame   # the camera's rate above: a frame is overdue after 1.5 periods
+    # the mouth is a safety stream (the follower and the watchdog stop on its silence), so the tracker (5 ms a
+    # frame) and the camera's render (camera_priority above) run above the 500 Hz loops, below the physics: at
+    # 30, under the loops (which take 1.6 of the two cores with the browser open), the camera went silent for
+    # a second at a time and three of three bites from the web page ended MOUTH_LOST or MOUTH_STALE; at 44/42
+    # the first bite went through and the page got 5.1 states and 1.6 frames a second (2.7 and 0.8 before)
+    realtime: 42
 
   - name: planner
     package: bite_transfer_planner
