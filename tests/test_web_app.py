@@ -245,7 +245,7 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
             on_start()
         hit: list = []  # (the predicate may read the time, e.g. TwistLog.moving: judged once per state)
 
-        def done(s) -> bool:
+        def done(s, hit=hit) -> bool:
             if predicate(s):
                 hit.append(s)
                 return True
