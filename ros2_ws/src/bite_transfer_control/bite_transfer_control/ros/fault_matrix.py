@@ -126,16 +126,21 @@ def inject(row: str, graph, client, handle) -> float:
     raise ValueError(f"unknown row {row}")
 
 
+# (a fresh clone here had 50-58 ms gaps of the 500 Hz streams end a bite before its fault in 3 of 11 rows, twice)
+MAX_RERUNS = 2
+
+
 def trial(row: Row, graph, client) -> Trial:
-    """``run_trial``, once more when the bite ended before the fault: the harness runs below the
+    """``run_trial``, up to MAX_RERUNS more times when the bite ended before the fault: the harness runs below the
     real-time graph and now and then hears of the goal late (its acceptance came 1.4 s after
     sending once), which says nothing of the stop; the reruns are counted and reported."""
-    first = run_trial(row, graph, client)
-    if not first.message.startswith(EARLY):
-        return first
-    again = run_trial(row, graph, client)
-    again.reruns = 1
-    return again
+    out = run_trial(row, graph, client)
+    for n in range(1, MAX_RERUNS + 1):
+        if not out.message.startswith(EARLY):
+            break
+        out = run_trial(row, graph, client)
+        out.reruns = n
+    return out
 
 
 def run_trial(row: Row, graph, client) -> Trial:
