@@ -239,7 +239,8 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
     stream ended first (rosproc.host_stall: the host did not run the graph) is started again, counted
     and said; any other end fails."""
     for attempt in range(attempts):
-        page.click(button)
+        # (the buttons never navigate: no wait for one, which timed out at 30 s once on a starved renderer)
+        page.click(button, no_wait_after=True, timeout=90000)
         wait_state(page, lambda s: s["feed"]["active"], 15.0, "the feed started")
         if on_start is not None:
             on_start()
@@ -295,21 +296,25 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
             print(f"the second transfer did not come ({s['feed']['message']}): one more bite")
             twists.sim_reset()
             feed_until(page, twists, "#next", moving, "a transfer under way")
-        page.click("#stop")
+        page.click("#stop", no_wait_after=True)
         t_press = page.evaluate("window.bite.stopAt") / 1000.0
         time.sleep(1.5)
-        after = twists.since(t_press)
-        zero = next((t for t, v in after if v < 1e-9), None)
-        assert zero is not None, "no zero twist after STOP"
+        after = sorted(twists.since(t_press))
+        assert after and after[-1][1] < 1e-9, "the arm still moves 1.5 s after STOP"
+        # the stop: the first stamp from which every /cmd_twist is zero (a zero of the motion itself before it,
+        # where the nominal passes through zero, is not the stop)
+        moving = [t for t, v in after if v >= 1e-9]
+        zero = next(t for t, v in after if v < 1e-9 and (not moving or t > moving[-1]))
+        first = next(t for t, v in after if v < 1e-9)
         latency = zero - t_press
-        print(f"STOP: the first zero /cmd_twist {latency * 1e3:.0f} ms after the press (by its stamp)")
+        print(f"STOP: /cmd_twist zero from {latency * 1e3:.0f} ms after the press on (by its stamps; the first "
+              f"zero at {(first - t_press) * 1e3:.0f} ms, {len(moving)} moving twists after the press)")
         assert latency <= 0.2
-        assert all(v < 1e-9 for t, v in after if t > zero + 0.05), "the arm moved after the stop"
         s = wait_state(page, lambda s: s["watchdog"]["level"] == "FAULT" and "ESTOP" in s["watchdog"]["message"],
                        5.0, "the e-stop on the page")
         wait_state(page, lambda s: not s["feed"]["active"], 60.0, "the feed ended")
         shot(page, shots / "4_stopped.png")
-        page.click("#reset")
+        page.click("#reset", no_wait_after=True, timeout=90000)
         wait_state(page, lambda s: s["watchdog"]["level"] in ("OK", "WARN"), 10.0, "the watchdog reset")
     finally:
         ctx.close()
