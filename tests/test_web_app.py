@@ -300,7 +300,8 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
         t_press = page.evaluate("window.bite.stopAt") / 1000.0
         time.sleep(1.5)
         after = sorted(twists.since(t_press))
-        assert after and after[-1][1] < 1e-9, "the arm still moves 1.5 s after STOP"
+        assert after, "no /cmd_twist stamped after the press reached this test (the stop cannot be timed)"
+        assert after[-1][1] < 1e-9, "the arm still moves 1.5 s after STOP"
         # the stop: the first stamp from which every /cmd_twist is zero (a zero of the motion itself before it,
         # where the nominal passes through zero, is not the stop)
         moving = [t for t, v in after if v >= 1e-9]
