@@ -153,8 +153,11 @@ class WebApp(Node):
             except ValueError:
                 pass
 
+    def _food_ready(self) -> bool:
+        return self._set_food is not None and self._set_food.service_is_ready()
+
     def _check_food_service(self) -> None:
-        self.state.set_food_choice(self._set_food is not None and self._set_food.service_is_ready())
+        self.state.set_food_choice(self._food_ready())
 
     def _on_watchdog(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -203,7 +206,7 @@ class WebApp(Node):
     def _start(self, cmd: Command) -> tuple[bool, str]:
         if self.state.snapshot()["feed"]["active"]:
             return False, "a feed is running: stop it first"
-        if cmd.food and (self._set_food is None or not self._set_food.service_is_ready()):
+        if cmd.food and not self._food_ready():
             return False, ("food: no food service (food_service parameter): on a real arm, put the food on the "
                            "fork and start with \"the food on the fork\"")
         if not self._feed.server_is_ready():
@@ -228,9 +231,9 @@ class WebApp(Node):
 
     def _put_food(self, food_type: str) -> tuple[bool, str]:
         """A whole ``food_type`` on the fork at its usual pose (fake_hardware's food_service): (ok, what)."""
-        from bite_transfer_control.ros.control_graph import pose_msg
         from bite_transfer_control.sim.scene_render import default_t_fork_food
         from bite_transfer_core.geometry.foods import make_food
+        from bite_transfer_core.ros.messages import pose_msg
 
         req = SetFood.Request(food_type=food_type)
         req.pose_on_fork = pose_msg(default_t_fork_food(make_food(food_type).extents))
