@@ -16,7 +16,7 @@ PYTEST_DIRS := $(wildcard $(WS)/src/*/test) $(ROOT)/tests
 DEMO_OUT ?= $(ROOT)/demo_out
 BENCH_PLAN ?= /tmp/bite_transfer_bench_plan.json
 
-.PHONY: setup apt venv build test lint pytest test-control-graph test-perception test-feeding test-web demo bench bench-perception clean
+.PHONY: setup apt venv build test lint pytest test-control-graph test-realtime test-perception test-feeding test-web demo bench bench-perception clean
 
 setup: apt $(VENV)/.requirements.stamp $(WS)/install/.build.stamp $(VENV)/bin/bite-transfer
 
@@ -63,11 +63,17 @@ lint: setup
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
-	$(ENV) && python -m pytest -m "not feeding_demo and not web_app" $(PYTEST_DIRS)
+	$(ENV) && python -m pytest -m "not feeding_demo and not web_app and not realtime" $(PYTEST_DIRS)
 
-# The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 90 s).
+# The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 5 min): both
+# profiles of the streams' timeouts, bringup's (part of `make test`) and the nodes' 50 ms defaults.
 test-control-graph: setup
 	$(ENV) && python -m pytest -m control_graph $(ROOT)/tests/test_control_graph.py
+
+# What needs a host that keeps the graph's 50 ms stream deadlines (left out of `make test`: on two cores
+# the kernel's real-time throttle silences the SCHED_FIFO graph for up to 50 ms; tests/test_control_graph.py).
+test-realtime: setup
+	$(ENV) && python -m pytest -m realtime $(PYTEST_DIRS)
 
 # The perception nodes' tests alone (issue 12: the libraries, the nodes against fake_hardware, the active
 # views through the control graph; about 5 min).
@@ -89,7 +95,7 @@ test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
 	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
-	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not feeding_demo and not web_app" $(PYTEST_DIRS)
+	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not feeding_demo and not web_app and not realtime" $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)

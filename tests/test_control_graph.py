@@ -20,6 +20,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from bite_transfer_bringup.graph import parse_graph, stream_timeouts
 from bite_transfer_control.ros import fault_matrix
 from bite_transfer_control.ros.control_graph import (
     NODES,
@@ -41,15 +42,31 @@ from rosproc import ROOT, host_stall, process
 # The graph runs under SCHED_FIFO and this test just below it (control_graph.PRIORITY).  A bite that a
 # stream's silence stopped (rosproc.host_stall: the host did not run the graph for 50 ms) is run once
 # more where the test judges something else, and says so; a second such stop fails the test.
+#
+# Two profiles of the streams' timeouts, each a graph of its own:
+# - "bringup" (part of `make test`): those `bite-transfer bringup` ships (config/feeding_graph.yaml: the
+#   watchdog's F/T timeout and the follower's and the admittance's watchdog timeouts);
+# - "strict" (marked realtime: `make test-realtime`): the nodes' defaults, 50 ms.  On two cores the
+#   graph takes about 184 % of the 200 % CPU and the kernel's real-time throttle (sched_rt_runtime_us
+#   950000) holds every SCHED_FIFO task of a CPU whose real-time tasks ran 950 ms of a second for the
+#   rest of that second: rt_throttled was set in 38 of 695 samples of /sys/kernel/debug/sched/debug
+#   (5.5 %), and 52-70 ms silences stopped 3-8 of 15 tests a run.  Without the throttle
+#   (sched_rt_runtime_us -1) the harness below the graph starved instead (goals accepted 1.3 s late).
 pytestmark = pytest.mark.control_graph
 PLANNER_CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+BRINGUP_GRAPH = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_bringup", "config", "feeding_graph.yaml")
 
 
-@pytest.fixture(scope="module")
-def graph(tmp_path_factory):
-    log_dir = str(tmp_path_factory.mktemp("control_graph"))
-    g = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir)
+def profile_timeouts(profile: str) -> dict[str, float]:
+    """"node.parameter": [s] of the profile's stream timeouts ({} for the nodes' defaults)."""
+    return {} if profile == "strict" else stream_timeouts(parse_graph(BRINGUP_GRAPH))
+
+
+@pytest.fixture(scope="module", params=[pytest.param("bringup"), pytest.param("strict", marks=pytest.mark.realtime)])
+def graph(request, tmp_path_factory):
+    log_dir = str(tmp_path_factory.mktemp(f"control_graph_{request.param}"))
+    g = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, timeouts=profile_timeouts(request.param))
     realtime_client()  # the graph runs under SCHED_FIFO: the test must not wait behind it
     rclpy.init()
     client = GraphClient(rclpy, "control_graph_test")
@@ -176,9 +193,11 @@ def test_the_admittance_holds_the_lips_at_the_band_edge(graph):
             res = result_of(client, handle, 10.0)
             _, status = client.latest("/watchdog/status", 5.0)
             faults = {k.key: k.value for s in status.status if s.name == "watchdog" for k in s.values}.get("faults", "")
-            if not (res.status == ExecuteBite.Result.ABORTED_WATCHDOG and faults == "FT_STALE") or attempt:
+            stalled = res.status == ExecuteBite.Result.ABORTED_WATCHDOG and (faults == "FT_STALE"
+                                                                             or host_stall(res.message))
+            if not stalled or attempt:
                 break
-            print(f"\nlip push: the watchdog stopped the bite on FT_STALE ({res.message}); run once more")
+            print(f"\nlip push: a stalled stream stopped the bite ({res.message}); run once more")
             fresh_start(client)
         magnitude = np.linalg.norm(forces, axis=1)
         assert len(magnitude) > 200
@@ -231,7 +250,7 @@ def test_without_the_admittance_the_lips_pass_the_limit_and_the_arm_is_stopped(g
 def test_the_fault_matrix_stops_the_arm(graph, row):
     g, client = graph
     trial = fault_matrix.trial(row, g, client)  # (once more if the harness heard of the goal too late)
-    assert trial.latency is not None and trial.latency <= row.bound, trial
+    assert trial.latency is not None and trial.latency <= fault_matrix.bound_of(row, g.timeouts), trial
     assert trial.status in row.expected, trial
     assert trial.alive, trial
 

@@ -12,7 +12,13 @@ from test_fake_hardware import Probe, fake_hardware_argv
 
 
 def test_use_sim_time_publishes_the_clock_and_runs_faster_than_real_time():
-    argv = fake_hardware_argv("-p", "use_sim_time:=true", "-p", "real_time_factor:=0.0", "-p", "camera_rate:=0.0")
+    # 250 Hz physics with every stream at most that fast: a step's work (about 0.5 ms of Python at the
+    # default 1 kHz with F/T every other step) is then 4 ms of sim time, so "as fast as it can" is
+    # well faster than real time on a slow or loaded host too (at the defaults a fresh clone here ran
+    # 0.98x with the other tests' graphs just stopped)
+    argv = fake_hardware_argv("-p", "use_sim_time:=true", "-p", "real_time_factor:=0.0", "-p", "camera_rate:=0.0",
+                              "-p", "physics_rate:=250.0", "-p", "ft_rate:=250.0", "-p", "clock_rate:=250.0",
+                              "-p", "state_rate:=50.0")
     with process(argv) as proc:
         rclpy.init()
         probe = Probe("sim_time_probe")

@@ -210,17 +210,24 @@ def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
     canceled = {}
 
     def cancel_in_transfer(stages, handle) -> bool:
-        if stages and stages[-1][1] == "execute" and time.monotonic() - stages[-1][0] > 1.0:
-            with watcher.lock:
-                canceled["fork"] = np.array(watcher.poses[-1][1][:3])
-                canceled["start"] = np.array(next(p for t, p in reversed(watcher.poses)
-                                                  if t < stages[-1][0])[:3])
-            canceled["t"] = time.monotonic()
-            # (the answer's latency is not what is tested: a fresh-clone run on a loaded machine had
-            # none within 10 s although the coordinator had logged the cancel and backed out)
-            wait(watcher.on_executor(handle.cancel_goal_async), 30.0, "cancel")
-            return True
-        return False
+        # the cancel once the fork has come 2 cm along the transfer (a loaded host started the motion
+        # more than 1 s after the stage began: a cancel at 1 s found the fork still at its start), or
+        # 15 s into the stage (the test then fails on the distance)
+        if not stages or stages[-1][1] != "execute":
+            return False
+        with watcher.lock:
+            before = next((p for t, p in reversed(watcher.poses) if t < stages[-1][0]), None)
+            if before is None:
+                return False
+            start, fork = np.array(before[:3]), np.array(watcher.poses[-1][1][:3])
+        if np.linalg.norm(fork - start) < 0.02 and time.monotonic() - stages[-1][0] < 15.0:
+            return False
+        canceled["fork"], canceled["start"] = fork, start
+        canceled["t"] = time.monotonic()
+        # (the answer's latency is not what is tested: a fresh-clone run on a loaded machine had
+        # none within 10 s although the coordinator had logged the cancel and backed out)
+        wait(watcher.on_executor(handle.cancel_goal_async), 30.0, "cancel")
+        return True
     for attempt in range(3):  # counted reruns of a transfer a stalled stream stopped before the cancel did
         canceled.clear()
         res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1), on_stage=cancel_in_transfer)

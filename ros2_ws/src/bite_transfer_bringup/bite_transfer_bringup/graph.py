@@ -391,6 +391,22 @@ def load_graph(path: str | os.PathLike, only: Iterable[str] = (), exclude: Itera
     return resolve_graph(parse_graph(path), only, exclude, overrides)
 
 
+# The streams' timeouts of the control nodes that a graph file may set longer than the nodes' 50 ms
+# defaults (feeding_graph.yaml does: the camera and the perception beside the 500 Hz loops on two cores)
+STREAM_TIMEOUTS = {"watchdog": ("ft_timeout",), "admittance_controller": ("watchdog_timeout",),
+                   "trajectory_follower": ("watchdog_timeout",)}
+
+
+def stream_timeouts(graph: GraphSpec) -> dict[str, float]:
+    """"node.parameter": [s] of the STREAM_TIMEOUTS the graph sets (ControlGraph's ``timeouts``)."""
+    out = {}
+    for name, keys in STREAM_TIMEOUTS.items():
+        if name in graph.names:
+            params = graph.node(name).parameters
+            out.update({f"{name}.{k}": float(params[k]) for k in keys if k in params})
+    return out
+
+
 def default_graph_path() -> str:
     """The installed default graph: ``share/bite_transfer_bringup/config/feeding_graph.yaml``."""
     return os.path.join(get_package_share_directory("bite_transfer_bringup"), "config", "feeding_graph.yaml")

@@ -13,8 +13,8 @@ views through the trajectory follower): the four food types at two sizes each (/
 of each request; plus one passive request.  The graph runs under SCHED_FIFO as in the control tests;
 with the camera rendering on the same two cores, the kernel's fair server lends the normal-policy
 tasks (the render, the fit) up to 50 ms a second ahead of the real-time loops, so the F/T stream and
-the watchdog's status had 50-107 ms gaps: the watchdog's ``ft_timeout`` and the follower's
-``watchdog_timeout`` are 0.12 s here (0.05 s in the control tests and the fault matrix).
+the watchdog's status had 50-107 ms gaps: the streams' timeouts are those of bite-transfer bringup's
+graph here (config/feeding_graph.yaml: 0.2 s; the nodes' defaults are 0.05 s).
 
 With ``--out`` it writes perception.json, perception.md and perception.png (the tables and the
 errors per case).  Progress goes to stderr.
@@ -35,10 +35,11 @@ from contextlib import contextmanager
 import numpy as np
 from bite_transfer_core.ros.main import try_shutdown
 
+from bite_transfer_bringup.graph import default_graph_path, parse_graph, stream_timeouts
+
 FOOD_CASES = (("carrot", 1.0), ("carrot", 1.3), ("cantaloupe", 1.0), ("cantaloupe", 0.8), ("celery", 1.0),
               ("celery", 1.3), ("strawberry", 1.0), ("strawberry", 0.8))
 BOUNDS = {"extents_mm": 3.0, "centroid_mm": 3.0, "axis_deg": 10.0, "volume_pct": 15.0}
-GRAPH_TIMEOUTS = {"watchdog": ["-p", "ft_timeout:=0.12"], "trajectory_follower": ["-p", "watchdog_timeout:=0.12"]}
 
 
 def progress(text: str) -> None:
@@ -113,8 +114,10 @@ def food_graph(log_dir: str):
     from bite_transfer_core.realtime import set_normal
     from bite_transfer_msgs.srv import PerceiveFood, SetFood
 
+    # the streams' timeouts of bite-transfer bringup's graph (the camera renders beside the 500 Hz loops)
     graph = ControlGraph(os.path.join(log_dir, "ft_calibration.json"), log_dir, camera=True,
-                         extra={"fake_hardware": ["-p", "camera_rate:=5.0"], **GRAPH_TIMEOUTS})
+                         extra={"fake_hardware": ["-p", "camera_rate:=5.0"]},
+                         timeouts=stream_timeouts(parse_graph(default_graph_path())))
     realtime_client()
     rclpy.init()
     client = GraphClient(rclpy, "perception_bench")

@@ -49,6 +49,16 @@ def test_the_shipped_graph_parses_with_its_types():
     assert spec.node("watchdog").parameters == {"ft_timeout": 0.2, "mouth_timeout": 1.0}
 
 
+def test_the_shipped_graph_streams_timeouts(tmp_path):
+    assert g.stream_timeouts(g.parse_graph(GRAPH_YAML)) == {
+        "watchdog.ft_timeout": 0.2, "admittance_controller.watchdog_timeout": 0.2,
+        "trajectory_follower.watchdog_timeout": 0.2}
+    # a graph that sets none, or leaves a node out, has none of them
+    doc = {"nodes": [{"name": "watchdog", "package": "bite_transfer_control", "executable": "watchdog",
+                      "parameters": {"mouth_timeout": 1.0}}]}
+    assert g.stream_timeouts(g.parse_graph(write(tmp_path, doc))) == {}
+
+
 def test_the_installed_graph_resolves_every_node():
     installed = g.default_graph_path()
     assert installed.endswith("share/bite_transfer_bringup/config/feeding_graph.yaml")

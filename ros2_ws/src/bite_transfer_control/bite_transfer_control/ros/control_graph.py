@@ -101,7 +101,9 @@ class ControlGraph:
     """The five processes; ``start()``, ``kill(name)``, ``restart(name)``, ``stop()``."""
 
     def __init__(self, calibration_file: str, log_dir: str, camera: bool = False, extra: dict | None = None,
-                 realtime: bool = True):
+                 realtime: bool = True, timeouts: dict[str, float] | None = None):
+        """``extra``: more ROS arguments per node; ``timeouts``: "node.parameter": [s] of stream
+        timeouts other than the nodes' defaults (fault_matrix.bound_of moves a row's bound with them)."""
         self.args = {
             "fake_hardware": [] if camera else ["-p", "camera_rate:=0.0"],
             "ft_compensator": ["-p", f"calibration_file:={calibration_file}"],
@@ -109,6 +111,10 @@ class ControlGraph:
             "watchdog": list(MOUTH_REMAP),
             "trajectory_follower": list(MOUTH_REMAP),
         }
+        self.timeouts = dict(timeouts or {})
+        for key, value in self.timeouts.items():
+            name, param = key.split(".")
+            self.args[name] = self.args[name] + ["-p", f"{param}:={float(value)}"]
         for name, more in (extra or {}).items():
             self.args[name] = self.args[name] + list(more)
         self.log_dir = log_dir

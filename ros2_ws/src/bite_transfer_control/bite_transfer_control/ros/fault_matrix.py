@@ -30,11 +30,16 @@ from dataclasses import asdict, dataclass, field
 from bite_transfer_core.ros.main import try_shutdown
 from std_srvs.srv import Trigger
 
+from bite_transfer_control import admittance_params
+
 BOUND = 0.100            # [s] every row must stop the arm within this
 HARDWARE_BOUND = 0.150   # [s] ... except the killed follower: the fake hardware's command timeout
 PATH_LENGTH = 0.10       # [m] of the bite: 2 s at 0.05 m/s
 EARLY = "the bite ended before the fault"
 INJECT_AT = 0.3          # progress of the bite (its feedback) at which the fault comes
+# the nodes' defaults (their parameter schemas) of the stream timeouts a row's stop can wait out
+DEFAULT_TIMEOUTS = {f"{admittance_params.NODE_NAME}.{p.name}": p.default
+                    for p in admittance_params.SCHEMA if p.name == "watchdog_timeout"}
 
 
 @dataclass
@@ -43,6 +48,18 @@ class Row:
     what: str
     expected: tuple[str, ...]  # acceptable final statuses ("" when the goal cannot end: its server died)
     bound: float = BOUND
+    # "node.parameter" of a stream timeout the stop waits out (its default is in ``bound``): a graph
+    # that sets it longer moves the bound with it (see ``bound_of``)
+    timeout: str = ""
+
+
+def bound_of(row: Row, timeouts: dict[str, float] | None = None) -> float:
+    """The row's bound on a graph whose stream timeouts ``timeouts`` ("node.parameter": [s]) differ
+    from the nodes' defaults (DEFAULT_TIMEOUTS): a stop that waits out a timeout longer by d may
+    take d longer; every other row keeps its bound."""
+    if not row.timeout or not timeouts or row.timeout not in timeouts:
+        return row.bound
+    return row.bound + max(0.0, timeouts[row.timeout] - DEFAULT_TIMEOUTS[row.timeout])
 
 
 ROWS = (
@@ -52,7 +69,8 @@ ROWS = (
         ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
     Row("ft_nan", "NaN wrench (fault_ft_nan)", ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
     Row("estop", "e-stop called (/watchdog/estop)", ("ABORTED_WATCHDOG",)),
-    Row("watchdog_killed", "watchdog process killed (SIGKILL)", ("ABORTED_WATCHDOG",)),
+    Row("watchdog_killed", "watchdog process killed (SIGKILL)", ("ABORTED_WATCHDOG",),
+        timeout="admittance_controller.watchdog_timeout"),
     Row("follower_killed", "follower process killed (SIGKILL): the hardware's command timeout", ("",),
         HARDWARE_BOUND),
     Row("mouth_lost", "mouth lost mid-transfer (fault_mouth_hidden)", ("MOUTH_LOST", "ABORTED_WATCHDOG")),
