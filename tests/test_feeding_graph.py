@@ -88,13 +88,24 @@ def feeding_graph(tmp_path_factory):
 
     overrides = {"fake_hardware": {"head_motion_amplitude": [0.0, 0.0, 0.0], "head_motion_period": 0.0},
                  "food_perception": {"active": False, "passive_window": 1.5}}
-    graph = Graph(None, exclude=["web_app"], overrides=overrides,
-                  log_dir=str(tmp_path_factory.mktemp("feeding_logs")), kill_with_parent=False)
+    from bite_transfer_bringup.supervisor import ReadyTimeout
+
+    def new_graph():
+        return Graph(None, exclude=["web_app"], overrides=overrides,
+                     log_dir=str(tmp_path_factory.mktemp("feeding_logs")), kill_with_parent=False)
+    graph = new_graph()
     rclpy.init()
     watcher = None
     try:
         graph.start()
-        graph.wait_ready()
+        try:
+            graph.wait_ready()
+        except ReadyTimeout as exc:  # once more, said: a fresh clone's run had ft_compensator running but
+            print(f"\nfeeding graph: {exc}; the graph once more")  # never in the ROS graph for 180 s
+            graph.stop()
+            graph = new_graph()
+            graph.start()
+            graph.wait_ready()
         watcher = DemoWatcher(rclpy)
         client = ActionClient(watcher.node, Feed, "/feed")
         assert client.wait_for_server(timeout_sec=30.0)

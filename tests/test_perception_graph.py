@@ -27,7 +27,8 @@ def graph(tmp_path_factory):
 
 def test_active_views_give_every_food_within_the_bounds(graph):
     client, perceive, set_food, node = graph
-    rows = run_food(client, perceive, set_food)
+    rows = run_food(client, perceive, set_food, reruns=1)  # (a case with no camera frame for 1 s: once more, counted)
+    print("perception graph:", [(r["case"], r["reruns"]) for r in rows if r["reruns"]])
     failed = [r for r in rows if not within_bounds(r)]
     assert not failed, "\n".join(f"{r['case']}: {r}" for r in failed)
     # each request turns the fork back where it found it (the follower's goal tolerances: 2 mm, 0.02 rad)

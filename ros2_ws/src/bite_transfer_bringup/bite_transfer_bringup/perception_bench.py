@@ -69,9 +69,11 @@ def within_bounds(row: dict) -> bool:
             and all(abs(row[k]) <= v for k, v in BOUNDS.items()))
 
 
-def run_food(client, perceive, set_food, cases=FOOD_CASES, num_views: int = 4) -> list[dict]:
+def run_food(client, perceive, set_food, cases=FOOD_CASES, num_views: int = 4, reruns: int = 0) -> list[dict]:
     """One active /perceive_food per case; rows of errors and times.  ``client`` is a control_graph
-    GraphClient, ``perceive`` / ``set_food`` its service clients."""
+    GraphClient, ``perceive`` / ``set_food`` its service clients.  A case answered SENSOR_TIMEOUT (the
+    host did not run the camera for a second: a loaded two-core machine) is asked again up to
+    ``reruns`` times, counted in its row's ``reruns``."""
     from bite_transfer_control.ros.control_graph import pose_msg
     from bite_transfer_control.sim.scene_render import default_t_fork_food
     from bite_transfer_core.geometry.foods import make_food
@@ -86,14 +88,18 @@ def run_food(client, perceive, set_food, cases=FOOD_CASES, num_views: int = 4) -
         res = client.wait(set_food.call_async(req), 10.0)
         if res.status != SetFood.Response.SUCCESS:
             raise RuntimeError(f"/sim/set_food {food_type} x{scale}: {res.message}")
-        client.reset_watchdog()
-        before = _pose(client.latest("/ee_pose")[1].pose)
-        t0 = time.monotonic()
-        out = client.wait(perceive.call_async(PerceiveFood.Request(num_views=num_views)), 180.0)
-        seconds = time.monotonic() - t0
-        time.sleep(0.3)
-        after = _pose(client.latest("/ee_pose")[1].pose)
-        row = {"case": f"{food_type} x{scale:g}", "status": int(out.status), "message": out.message,
+        for n in range(reruns + 1):
+            client.reset_watchdog()
+            before = _pose(client.latest("/ee_pose")[1].pose)
+            t0 = time.monotonic()
+            out = client.wait(perceive.call_async(PerceiveFood.Request(num_views=num_views)), 180.0)
+            seconds = time.monotonic() - t0
+            time.sleep(0.3)
+            after = _pose(client.latest("/ee_pose")[1].pose)
+            if out.status != PerceiveFood.Response.SENSOR_TIMEOUT or n == reruns:
+                break
+            progress(f"{food_type} x{scale:g}: {out.message}: asked again ({n + 1} of {reruns})")
+        row = {"case": f"{food_type} x{scale:g}", "status": int(out.status), "message": out.message, "reruns": n,
                "seconds": round(seconds, 1),  # the fork back where the request found it:
                "returned_mm": float(np.linalg.norm(after[:3, 3] - before[:3, 3]) * 1e3),
                "returned_deg": math.degrees(rotation_angle(after[:3, :3], before[:3, :3]))}

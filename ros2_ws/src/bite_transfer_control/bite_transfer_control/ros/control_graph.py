@@ -73,16 +73,16 @@ PRIORITY = {"fake_hardware": 45, "watchdog": 40, "admittance_controller": 35, "f
 CLIENT_PRIORITY = 30
 
 
-def realtime_client() -> str:
+def realtime_client(priority: int = CLIENT_PRIORITY) -> str:
     """Call before rclpy.init(): this process's main thread, and the threads it starts from now
-    on (DDS's, the executor's), under SCHED_FIFO ``CLIENT_PRIORITY``.  Under the normal policy
+    on (DDS's, the executor's), under SCHED_FIFO ``priority``.  Under the normal policy
     the harness waited hundreds of ms for a core behind the real-time graph, so it injected its
     faults and read its answers late.  ``set_normal(all_threads=True)`` (core realtime.py) undoes
     it.  The heap built so far is frozen first: a full collection of a big test process, at this
     priority, would take a core from the graph for tens of ms."""
     gc.collect()
     gc.freeze()
-    return set_fifo(CLIENT_PRIORITY)
+    return set_fifo(priority)
 
 
 def _realtime(name: str):

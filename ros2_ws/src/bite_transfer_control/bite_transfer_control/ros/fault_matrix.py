@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field
 from bite_transfer_core.ros.main import try_shutdown
 from std_srvs.srv import Trigger
 
-from bite_transfer_control import admittance_params
+from bite_transfer_control import admittance_params, watchdog_params
 
 BOUND = 0.100            # [s] every row must stop the arm within this
 HARDWARE_BOUND = 0.150   # [s] ... except the killed follower: the fake hardware's command timeout
@@ -38,8 +38,10 @@ PATH_LENGTH = 0.10       # [m] of the bite: 2 s at 0.05 m/s
 EARLY = "the bite ended before the fault"
 INJECT_AT = 0.3          # progress of the bite (its feedback) at which the fault comes
 # the nodes' defaults (their parameter schemas) of the stream timeouts a row's stop can wait out
-DEFAULT_TIMEOUTS = {f"{admittance_params.NODE_NAME}.{p.name}": p.default
-                    for p in admittance_params.SCHEMA if p.name == "watchdog_timeout"}
+DEFAULT_TIMEOUTS = {**{f"{admittance_params.NODE_NAME}.{p.name}": p.default
+                       for p in admittance_params.SCHEMA if p.name == "watchdog_timeout"},
+                    **{f"{watchdog_params.NODE_NAME}.{p.name}": p.default
+                       for p in watchdog_params.SCHEMA if p.name == "ft_timeout"}}  # (also its freeze window)
 
 
 @dataclass
@@ -64,7 +66,7 @@ def bound_of(row: Row, timeouts: dict[str, float] | None = None) -> float:
 
 ROWS = (
     Row("ft_stop", "F/T stream stopped (fault_ft_stop)", ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
-    Row("ft_freeze", "F/T values frozen (fault_ft_freeze)", ("ABORTED_WATCHDOG",)),
+    Row("ft_freeze", "F/T values frozen (fault_ft_freeze)", ("ABORTED_WATCHDOG",), timeout="watchdog.ft_timeout"),
     Row("ft_spike", "20 N force spike, over the 3 N hard limit (fault_ft_spike)",
         ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
     Row("ft_nan", "NaN wrench (fault_ft_nan)", ("ABORTED_WATCHDOG", "ABORTED_FORCE")),
