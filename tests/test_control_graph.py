@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import rclpy
 from bite_transfer_bringup.graph import parse_graph, stream_timeouts
+from bite_transfer_control import trajectory_follower_params as follower_params
 from bite_transfer_control.ros import fault_matrix
 from bite_transfer_control.ros.control_graph import (
     CLIENT_PRIORITY,
@@ -34,6 +35,7 @@ from bite_transfer_control.ros.control_graph import (
     realtime_client,
 )
 from bite_transfer_core.realtime import set_normal
+from bite_transfer_core.ros.time import to_seconds
 from bite_transfer_core.transforms import invert_transform, rotation_angle
 from bite_transfer_msgs.action import ExecuteBite
 from bite_transfer_msgs.msg import FoodGeometry
@@ -63,6 +65,8 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 BRINGUP_GRAPH = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_bringup", "config", "feeding_graph.yaml")
 
 
+HEAD_AMPLITUDE, HEAD_PERIOD = (0.0, 0.01, 0.005), 12.0  # [m], [s]: the head's sway in the real-plan test
+HEAD_SPEED = 2 * math.pi / HEAD_PERIOD * math.hypot(*HEAD_AMPLITUDE)  # [m/s] its peak: 5.9 mm/s
 HARNESS_PRIORITY = {"bringup": max(PRIORITY.values()) + 10, "strict": CLIENT_PRIORITY}
 
 
@@ -147,12 +151,14 @@ def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
     node.destroy_subscription(sub)
     plan_mouth = pose_of(req.mouth.pose)
     goal_rel = invert_transform(plan_mouth) @ pose_of(res.plan.fork_poses[-1])
-    client.set_hw(head_motion_amplitude=[0.0, 0.01, 0.005], head_motion_period=12.0)
+    client.set_hw(head_motion_amplitude=list(HEAD_AMPLITUDE), head_motion_period=HEAD_PERIOD)
     # the planner's start (imports, PyBullet) once left a 52-54 ms gap in the F/T stream at the
     # watchdog, which latched FT_STALE before the bite: this test is about the bite, so a fresh start
     client.reset_watchdog()
+    client.watch("/ee_pose", "/sim/mouth_state")
     try:
         for attempt in range(2):  # one counted rerun of a bite a stalled stream stopped (rosproc.host_stall)
+            t_send = time.monotonic()
             handle = client.send_bite(res.plan, req.mouth)
             out = result_of(client, handle, 90.0)
             if out.status == ExecuteBite.Result.SUCCEEDED or not host_stall(out.message) or attempt:
@@ -160,13 +166,30 @@ def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
             print(f"\nreal plan: the host stalled the graph ({out.message}); run once more")
             fresh_start(client)
         assert out.status == ExecuteBite.Result.SUCCEEDED, out.message
-        fork = pose_of(client.latest("/ee_pose")[1].pose)
-        mouth = pose_of(client.latest("/sim/mouth_state")[1].pose)
+        # the fork where it stopped, against the mouth at that moment on the simulation's clock (the
+        # head goes on moving at up to 5 mm/s: read separately, a second apart on a loaded host, the
+        # two were 6.1 mm off in a fresh clone)
+        time.sleep(0.3)
+        poses = [(to_seconds(m.header.stamp), pose_of(m.pose)) for _, m in client.since("/ee_pose", t_send)]
+        fork = poses[-1][1]
+        still = next((t for (t, _), (_, q) in zip(reversed(poses), reversed(poses[:-1]))
+                      if np.linalg.norm(q[:3, 3] - fork[:3, 3]) > 1e-4), poses[0][0])
+        mouth = pose_of(min(client.since("/sim/mouth_state", t_send),
+                            key=lambda tm: abs(to_seconds(tm[1].header.stamp) - still))[1].pose)
         rel = invert_transform(mouth) @ fork
-        assert np.linalg.norm(rel[:3, 3] - goal_rel[:3, 3]) < 0.003
+        off = np.linalg.norm(rel[:3, 3] - goal_rel[:3, 3])
+        print(f"\nreal plan: {out.message}; {off * 1e3:.1f} mm from the goal relative to the true mouth")
+        # the follower settles within settle_radius of the goal relative to the mouth it last heard of
+        # and the fork's last pose, which may be mouth_timeout and pose_timeout old while the head (and the
+        # fork with it) moves at up to HEAD_SPEED: 2.5 + 2.3 mm, plus 0.5 mm (was 3 mm: a loaded two-core
+        # host ended 4.8 mm off; 1.8 mm in another run)
+        params = {p.name: p.default for p in follower_params.SCHEMA}
+        lag = params["mouth_timeout"] + params["pose_timeout"]
+        assert off < params["settle_radius"] + HEAD_SPEED * lag + 0.0005
         assert rotation_angle(rel[:3, :3], goal_rel[:3, :3]) < 0.05
         assert np.linalg.norm(mouth[:3, 3] - plan_mouth[:3, 3]) > 0.001  # the head moved since the plan
     finally:
+        client.unwatch("/ee_pose", "/sim/mouth_state")
         client.set_hw(head_motion_amplitude=[0.0, 0.0, 0.0], head_motion_period=0.0)
         client.trigger(client.sim_reset)
 
