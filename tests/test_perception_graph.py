@@ -25,6 +25,10 @@ def graph(tmp_path_factory):
         yield handles
 
 
+# The camera renders under the normal policy beside the SCHED_FIFO control graph, with a 1 s frame timeout:
+# on two cores 2 of 8 cases a run found no frame for 1 s and one of them again when asked once more
+# (fresh clone of 722dce0); `make test-perception` and `make test-realtime` run it
+@pytest.mark.realtime
 def test_active_views_give_every_food_within_the_bounds(graph):
     client, perceive, set_food, node = graph
     rows = run_food(client, perceive, set_food, reruns=1)  # (a case with no camera frame for 1 s: once more, counted)
