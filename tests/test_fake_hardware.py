@@ -243,25 +243,19 @@ def test_a_constant_twist_moves_the_tip_and_it_stops_without_commands(sim):
     # The arm stops command_timeout (0.1 s) after the last accepted command and drops a command
     # that reaches it later than that: a stream with a gap that long on the test's side, or a
     # command dropped as stale on the arm's (either process starved: a CI run on a loaded machine
-    # measured 15.3 mm instead of 20), measures the machine, not the arm; so does an overrun of the
-    # physics (more than 50 ms behind real time: the stamps jump ahead of the motion; a fresh clone
-    # measured 18.99 mm in 1 s).  It is done again.
+    # measured 15.3 mm instead of 20), measures the machine, not the arm.  It is done again.
     for _ in range(3):
         sim.reset()
-        before = fresh_counters(sim)
-        stale, overruns = int(before["commands dropped (stale)"]), int(before["overruns"])
+        stale = int(fresh_counters(sim)["commands dropped (stale)"])
         start = sim.tip()[:3, 3]
         m = sim.mark("/ee_pose")
         first, last = sim.hold_twist([0.02, 0.0, 0.0], seconds=1.0)
         time.sleep(0.4)
-        after = fresh_counters(sim)
-        dropped = int(after["commands dropped (stale)"]) - stale
-        overran = int(after["overruns"]) - overruns
-        if sim.longest_gap < 0.08 and dropped == 0 and overran == 0:
+        dropped = int(fresh_counters(sim)["commands dropped (stale)"]) - stale
+        if sim.longest_gap < 0.08 and dropped == 0:
             break
-    assert sim.longest_gap < 0.08 and dropped == 0 and overran == 0, \
-        (f"3 disturbed command streams (the last: a {sim.longest_gap:.3f} s gap, {dropped} dropped as stale, "
-         f"{overran} physics overruns)")
+    assert sim.longest_gap < 0.08 and dropped == 0, \
+        f"3 disturbed command streams (the last: a {sim.longest_gap:.3f} s gap, {dropped} dropped as stale)"
     poses = [(to_seconds(msg.header.stamp), pose_matrix(msg.pose)[:3, 3]) for _, msg in sim.since("/ee_pose", m)]
     stamps = np.array([s for s, _ in poses])
     xyz = np.array([p for _, p in poses])
