@@ -20,7 +20,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from bite_transfer_bringup.graph import parse_graph, stream_timeouts
+from bite_transfer_bringup.graph import default_graph_path, parse_graph, stream_timeouts
 from bite_transfer_control import trajectory_follower_params as follower_params
 from bite_transfer_control.ros import fault_matrix
 from bite_transfer_control.ros.control_graph import (
@@ -62,7 +62,6 @@ from rosproc import ROOT, host_stall, process
 pytestmark = pytest.mark.control_graph
 PLANNER_CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-BRINGUP_GRAPH = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_bringup", "config", "feeding_graph.yaml")
 
 
 HEAD_AMPLITUDE, HEAD_PERIOD = (0.0, 0.01, 0.005), 12.0  # [m], [s]: the head's sway in the real-plan test
@@ -72,7 +71,7 @@ HARNESS_PRIORITY = {"bringup": max(PRIORITY.values()) + 10, "strict": CLIENT_PRI
 
 def profile_timeouts(profile: str) -> dict[str, float]:
     """"node.parameter": [s] of the profile's stream timeouts ({} for the nodes' defaults)."""
-    return {} if profile == "strict" else stream_timeouts(parse_graph(BRINGUP_GRAPH))
+    return {} if profile == "strict" else stream_timeouts(parse_graph(default_graph_path()))
 
 
 @pytest.fixture(scope="module", params=[pytest.param("bringup"), pytest.param("strict", marks=pytest.mark.realtime)])
