@@ -22,6 +22,7 @@ import pytest
 import rclpy
 from bite_transfer_control.ros.camera_publisher import CAMERA_QOS
 from bite_transfer_control.ros.control_graph import parameter
+from bite_transfer_control.sim.loop import MAX_LAG
 from bite_transfer_core.geometry.cut import volume_inside
 from bite_transfer_core.geometry.foods import food_from_mesh
 from bite_transfer_core.ros.time import to_seconds
@@ -36,6 +37,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from rosgraph_msgs.msg import Clock
 from rosproc import ROOT, process
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")
@@ -73,6 +75,7 @@ class Probe:
                                 ("/sim/mouth_state", MouthState, qos_profile_sensor_data),
                                 ("/sim/food_geometry", FoodGeometry, LATCHED),
                                 ("/sim/bite", BiteEvent, QoSProfile(depth=20)),
+                                ("/sim/arm_stopped", Header, QoSProfile(depth=20)),
                                 ("/diagnostics", DiagnosticArray, QoSProfile(depth=10)),
                                 ("/clock", Clock, QoSProfile(depth=10))):
             self.logs[topic] = []
@@ -239,36 +242,62 @@ def fresh_counters(sim) -> dict:
     return sim.counters()
 
 
+def motion_of(poses, nominal: float):
+    """The motion in a /ee_pose log [(stamp, xyz)]: (stamps, xyz, speed over the clean intervals,
+    time the physics lost, first and last moving stamps).  An interval between two samples is
+    ``nominal`` (the state period) or a few of them (best-effort messages lost).  One longer than
+    MAX_LAG + nominal / 2 may hold a re-anchor of the physics clock (MAX_LAG 50 ms: the loop fell
+    behind real time and skipped that time, the stamps jump ahead of the motion) or many lost
+    messages (the probe starved); the time it did not move at the clean intervals' speed was lost
+    to the simulation."""
+    stamps = np.array([s for s, _ in poses])
+    xyz = np.array([p for _, p in poses])
+    dt, dx = np.diff(stamps), np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+    moving = np.flatnonzero(dx > 1e-6)
+    a, b = moving[0], moving[-1] + 1  # the moving intervals [a, b)
+    dt, dx = dt[a:b], dx[a:b]
+    clean = dt < MAX_LAG + nominal / 2
+    speed = dx[clean].sum() / dt[clean].sum()
+    lost = float(np.clip(dt[~clean] - dx[~clean] / speed, 0.0, None).sum())
+    return stamps, xyz, speed, lost, stamps[a], stamps[b]
+
+
 def test_a_constant_twist_moves_the_tip_and_it_stops_without_commands(sim):
     # The arm stops command_timeout (0.1 s) after the last accepted command and drops a command
     # that reaches it later than that: a stream with a gap that long on the test's side, or a
     # command dropped as stale on the arm's (either process starved: a CI run on a loaded machine
     # measured 15.3 mm instead of 20), measures the machine, not the arm.  It is done again.
+    # The physics falling behind real time is not a fault: it skips the lost time (its stamps
+    # jump ahead) and the arm moves that much less, which the judgement below accounts for (a CI
+    # run measured 12.7 mm in one second of stamps); a run that lost more than 0.3 s is done again.
+    nominal = 0.01  # fake_hardware.yaml state_rate 100 Hz
     for _ in range(3):
         sim.reset()
         stale = int(fresh_counters(sim)["commands dropped (stale)"])
         start = sim.tip()[:3, 3]
-        m = sim.mark("/ee_pose")
+        m, m_stop = sim.mark("/ee_pose"), sim.mark("/sim/arm_stopped")
         first, last = sim.hold_twist([0.02, 0.0, 0.0], seconds=1.0)
         time.sleep(0.4)
         dropped = int(fresh_counters(sim)["commands dropped (stale)"]) - stale
-        if sim.longest_gap < 0.08 and dropped == 0:
+        poses = [(to_seconds(msg.header.stamp), pose_matrix(msg.pose)[:3, 3]) for _, msg in sim.since("/ee_pose", m)]
+        stamps, xyz, speed, lost, began, ended = motion_of(poses, nominal)
+        # the arm's command timeout ran out before the stream ended: in the physics' steps, no
+        # command came for 0.1 s (its executor thread starved while the loop caught up)
+        paused = sum(to_seconds(h.stamp) < last for _, h in sim.since("/sim/arm_stopped", m_stop))
+        if sim.longest_gap < 0.08 and dropped == 0 and lost < 0.3 and not paused:
             break
-    assert sim.longest_gap < 0.08 and dropped == 0, \
-        f"3 disturbed command streams (the last: a {sim.longest_gap:.3f} s gap, {dropped} dropped as stale)"
-    poses = [(to_seconds(msg.header.stamp), pose_matrix(msg.pose)[:3, 3]) for _, msg in sim.since("/ee_pose", m)]
-    stamps = np.array([s for s, _ in poses])
-    xyz = np.array([p for _, p in poses])
-    moving = np.linalg.norm(np.diff(xyz, axis=0), axis=1) > 1e-6  # between consecutive 10 ms samples
-    began, ended = stamps[1:][moving][0], stamps[1:][moving][-1]
-    # the velocity: the displacement over 1 s of motion
-    at = np.searchsorted(stamps, began + 1.0)
-    one_second = np.linalg.norm(xyz[at] - xyz[np.searchsorted(stamps, began) - 1])
-    assert one_second == pytest.approx(0.02, rel=0.05)
+    assert sim.longest_gap < 0.08 and dropped == 0 and lost < 0.3 and not paused, \
+        (f"3 disturbed runs (the last: a {sim.longest_gap:.3f} s gap in the commands, {dropped} dropped "
+         f"as stale, {lost:.3f} s lost by the physics, {paused} stops mid-stream)")
+    # the velocity, over the intervals the physics stepped in real time
+    assert speed == pytest.approx(0.02, rel=0.05)
     assert abs(xyz[-1][1] - start[1]) < 0.001 and abs(xyz[-1][2] - start[2]) < 0.001  # along x only
     # the arm is still within 0.15 s of the last command (command_timeout 0.1 s)
     assert ended - last < 0.15
-    assert np.linalg.norm(xyz[-1] - start) == pytest.approx(0.02, abs=0.0025)
+    # it moved for the whole stream (1 s: its first command to command_timeout after its last)
+    # less the time the physics lost
+    moved = np.linalg.norm(xyz[-1] - start)
+    assert moved == pytest.approx(0.02 * (last - first + 0.1 - lost), abs=0.0025)
 
 
 @pytest.mark.parametrize("kind", ["nan", "stale", "future", "frame"])
