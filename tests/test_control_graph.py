@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 
 import numpy as np
@@ -184,7 +185,16 @@ def test_a_real_plan_is_followed_to_its_goal_with_the_head_moving(graph):
         # host ended 4.8 mm off; 1.8 mm in another run)
         params = {p.name: p.default for p in follower_params.SCHEMA}
         lag = params["mouth_timeout"] + params["pose_timeout"]
-        assert off < params["settle_radius"] + HEAD_SPEED * lag + 0.0005
+        held = re.search(r"held back (\d+) mm short of the goal in contact \(([\d.]+) N\)", out.message)
+        if held:
+            # the head moving into the food pressed it on the lips in the final approach: the follower
+            # arrived where it was held and says how far short (a fresh clone: 6 mm at 0.45 N); that
+            # report is what is judged, to the millimetre it rounds to
+            short, force = int(held[1]) * 1e-3, float(held[2])
+            assert short < params["blind_distance"] and force >= params["contact_force"]
+            assert abs(off - short) < HEAD_SPEED * lag + 0.001
+        else:
+            assert off < params["settle_radius"] + HEAD_SPEED * lag + 0.0005
         assert rotation_angle(rel[:3, :3], goal_rel[:3, :3]) < 0.05
         assert np.linalg.norm(mouth[:3, 3] - plan_mouth[:3, 3]) > 0.001  # the head moved since the plan
     finally:
