@@ -191,16 +191,17 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         rrt.run()
         # Raw paths for every reached goal; the cheapest few are smoothed (smoothing never
         # raises a cost, so a smoothed path can only overtake raw ones), then all are ranked.
-        # (the start tree's edges keep the costs the search gave them: only the joining edge and
-        # the goal tree's, costed by distance while searching, are costed here)
-        raw_costs = {k: edge_costs(cost, rrt.comfort, *rrt.path(k), rrt.path_costs(k)) for k in sorted(rrt.connections)}
+        # (edge costs as the search computed them when each goal tree connected)
+        raw_costs = rrt.raw_costs
         plans = [make_plan(scene, method, cost, rrt.comfort, goalset.goals[k], k, *rrt.path(k), raw_costs[k])
                  for k in sorted(rrt.connections)]
         plans.sort(key=lambda p: p.total_cost)
         for n, raw in enumerate(plans[:params.smooth_best]):
+            # each path's smoothing draws from a stream of its own (seed, goal): the same plan whether
+            # or not the search stopped early (rrt_stop_bound)
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
-                                            params.shortcut_iterations, rng, params.rrt_step,
-                                            raw_costs[raw.goal_index])
+                                            params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
+                                            params.rrt_step, raw_costs[raw.goal_index])
             plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
                                  raw.goal_index, poses, joints, costs)
         plans.sort(key=lambda p: p.total_cost)
@@ -212,6 +213,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "first_solution_search": None if rrt.first_connection is None else rrt.first_connection - t_plan,
                  "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
                  "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
+                 "stopped_by_bound": rrt.stopped_by_bound,
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}
         if not plans:

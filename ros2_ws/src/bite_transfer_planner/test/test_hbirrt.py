@@ -24,7 +24,9 @@ def test_ce_plans_pass_the_exact_check(planner, preset):
     r = planner.plan(scene, "ce", seed=1)
     assert r.status is Status.SUCCESS, r.message
     plans = [r.plan] + r.alternatives
-    assert len(plans) >= 5
+    # the search stops once no open goal can beat the cheapest path (rrt_stop_bound): the goals
+    # reached and those it stopped for account for the goal trees not abandoned
+    assert len(plans) + r.stats["stopped_by_bound"] >= 5
     assert [p.total_cost for p in plans] == sorted(p.total_cost for p in plans)
     for p in plans:
         ok, why = verify_plan(scene, p)
@@ -35,6 +37,25 @@ def test_ce_plans_pass_the_exact_check(planner, preset):
     for key in ("sampling", "clustering", "planning", "total"):
         assert r.timings[key] >= 0.0
     scene.close()
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_stopping_at_the_bound_keeps_the_plan(planner, preset):
+    # rrt_stop_bound ends the search once every open goal's lower bound (distance + goal terms) is
+    # above the cheapest path found: the same search up to there, so the same plan as the full
+    # search (the paper's), found sooner, and its goals a subset of the full search's
+    full = planner.plan(Scene.build("carrot", preset, params=PlannerParams(rrt_stop_bound=False)), "ce", seed=2)
+    fast = planner.plan(Scene.build("carrot", preset), "ce", seed=2)
+    assert full.status is fast.status is Status.SUCCESS
+    assert full.stats["stopped_by_bound"] == 0
+    np.testing.assert_array_equal(fast.plan.food_poses, full.plan.food_poses)
+    np.testing.assert_array_equal(fast.plan.joints, full.plan.joints)
+    assert fast.plan.total_cost == full.plan.total_cost
+    reached = {p.goal_index for p in [fast.plan] + fast.alternatives}
+    assert reached <= {p.goal_index for p in [full.plan] + full.alternatives}
+    assert fast.stats["iterations"] <= full.stats["iterations"]
+    if fast.stats["stopped_by_bound"]:
+        assert fast.stats["iterations"] < full.stats["iterations"]
 
 
 def test_deterministic_for_a_seed(planner):

@@ -18,7 +18,9 @@ it, (ii) the end pose has an IK solution within ``max_joint_step`` of its parent
 (IK continuity), and (iii) no other robot link crosses the face plane at the joint
 interpolation between them (C1). Paths get shortcut smoothing that never raises their cost;
 the cheapest path is the plan. Budgets: ``rrt_max_iterations`` and ``rrt_timeout``;
-deterministic for a seed.
+deterministic for a seed.  With ``rrt_stop_bound`` (our departure, on by default) the search ends
+once every open goal's lower bound d(p_0, p_G) + goal terms is above the cheapest raw path's total
+(an edge costs at least its d): none of them could be chosen, so the plan is the full search's.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from bite_transfer_planner.costs.model import CostModel
 from bite_transfer_planner.goals.representatives import Goal
 from bite_transfer_planner.scene import Scene
 from bite_transfer_planner.search.motion import MotionChecker
+from bite_transfer_planner.search.smoothing import edge_costs
 
 
 class Tree:
@@ -110,6 +113,9 @@ class HBiRRT:
         self.iterations = 0
         self.timed_out = False
         self.first_connection: float | None = None  # [perf_counter s] when the first goal tree connected
+        self.raw_costs: dict[int, np.ndarray] = {}  # per connected goal: the method's cost of each path edge
+        self.best_total = math.inf  # the cheapest raw path's total (edges + goal terms)
+        self.stopped_by_bound = 0  # open goal trees left when the bound stopped the search (rrt_stop_bound)
         self._h: dict[tuple[int, int], np.ndarray] = {}  # _heuristic's values per (tree, goal)
         self._q_start = matrix_to_quat(self.t_start[:3, :3])
         self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
@@ -222,6 +228,9 @@ class HBiRRT:
         open_goals = list(range(len(self.goals)))
         attempts = np.zeros(len(self.goals), dtype=int)
         while open_goals and self.iterations < self.params.rrt_max_iterations:
+            if self.params.rrt_stop_bound and bool(np.all(self.goal_cost[open_goals] > self.best_total)):
+                self.stopped_by_bound = len(open_goals)  # none of them can beat the cheapest path found
+                break
             if time.perf_counter() > self.deadline:
                 self.timed_out = True
                 break
@@ -245,6 +254,9 @@ class HBiRRT:
             if self.first_connection is None:
                 self.first_connection = time.perf_counter()
             open_goals.remove(k)
+            # the joining edge and the goal tree's (costed by distance while searching) costed now
+            self.raw_costs[k] = edge_costs(self.cost, self.comfort, *self.path(k), self.path_costs(k))
+            self.best_total = min(self.best_total, float(self.raw_costs[k].sum()) + self.cost.goal_terms(self.goals[k]))
 
     # --- paths ---------------------------------------------------------------------------
     def path(self, k: int) -> tuple[np.ndarray, np.ndarray]:
