@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -225,7 +226,7 @@ def test_parameters_answer_and_validate_while_planning(node, plan_client, planne
     assert not res.successful and "default_method: unknown 'fast'" in res.reason
     rclpy.spin_until_future_complete(node, plan_future, timeout_sec=CALL_TIMEOUT)
     assert plan_future.done() and Status(plan_future.result().status) is Status.SUCCESS
-    assert len(plan_future.result().alternatives) > 5  # planned with K = 15
+    assert int(re.search(r"of (\d+) goals", plan_future.result().message)[1]) > 6  # planned with K = 15
     assert set_int("n_clusters", 6).successful and set_int("n_samples", 60).successful
 
     good = Parameter(name="default_method", value=ParameterValue(type=ParameterType.PARAMETER_STRING,

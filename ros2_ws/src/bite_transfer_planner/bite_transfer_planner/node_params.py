@@ -123,8 +123,8 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
     _p("link_check_step", "joint interpolation step of the link (C1) check", "rad", range=POSITIVE),
     _p("shortcut_iterations", "shortcut smoothing attempts per path", range=Range(0, 100_000)),
     _p("smooth_best", "smooth the cheapest this many paths (the rest are alternatives)", range=Range(0, 10_000)),
-    _p("rrt_stop_bound", "stop the h-BiRRT once no open goal's lower bound (distance + goal terms) is below the "
-       "cheapest path found: the same plan, fewer alternatives (false: the paper's search of every goal tree)"),
+    _p("rrt_goal_bound", "drop an open h-BiRRT goal tree once its lower bound (distance + goal terms) is above the "
+       "cheapest path found, which it could not beat (false: the paper's search of every goal tree)"),
     _p("joint_travel_weight", "a calmer arm (0 = the paper): the weighted methods' edge cost adds this times "
        "the edge's joint travel sum |dq|", "1/rad", range=Range(0.0, 100.0, "[]")),
     _p("max_linear_speed", "trajectory timing: fork_tip speed bound", "m/s", range=POSITIVE),

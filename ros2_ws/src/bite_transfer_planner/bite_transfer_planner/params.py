@@ -108,11 +108,10 @@ class PlannerParams:
     joint_travel_weight: float = 0.0
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
     # Our departure (speed; False = the paper's search, every goal tree grown until connected or
-    # abandoned): stop the h-BiRRT once no open goal tree can beat the cheapest path found, i.e. every
-    # open goal's lower bound d(p_0, p_G) + goal terms (an edge costs at least its d) is above that
-    # path's total.  The chosen plan is the one the full search would choose (smoothing draws from a
-    # stream of its own per goal); only the alternatives that could not win are not searched for.
-    rrt_stop_bound: bool = True
+    # abandoned): drop an open goal tree once its lower bound d(p_0, p_G) + goal terms (an edge costs
+    # at least its d) is above the cheapest raw path found: it could not be chosen over that path.
+    # The iterations go to the goals that still can; the alternatives are the goals reached.
+    rrt_goal_bound: bool = True
     max_linear_speed: float = 0.10  # [m/s] trajectory timing: fork_tip speed bound
     max_angular_speed: float = 0.5  # [rad/s] trajectory timing: fork_tip rotation speed bound
     max_joint_speed: float = 0.6    # [rad/s] trajectory timing: joint speed bound

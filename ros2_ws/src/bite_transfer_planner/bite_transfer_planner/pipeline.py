@@ -197,8 +197,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  for k in sorted(rrt.connections)]
         plans.sort(key=lambda p: p.total_cost)
         for n, raw in enumerate(plans[:params.smooth_best]):
-            # each path's smoothing draws from a stream of its own (seed, goal): the same plan whether
-            # or not the search stopped early (rrt_stop_bound)
+            # each path's smoothing draws from a stream of its own (seed, goal): a path smooths the
+            # same whatever else the search reached
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
                                             params.rrt_step, raw_costs[raw.goal_index])
@@ -213,7 +213,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "first_solution_search": None if rrt.first_connection is None else rrt.first_connection - t_plan,
                  "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
                  "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
-                 "stopped_by_bound": rrt.stopped_by_bound,
+                 "bounded": sorted(rrt.bounded),
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}
         if not plans:
@@ -222,6 +222,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             return PlanResult(status, f"h-BiRRT reached none of {len(goalset.goals)} goals within the {why}",
                               timings=timings, goalset=goalset, stats=stats)
         msg = f"reached {len(plans)} of {len(goalset.goals)} goals"
+        if rrt.bounded:
+            msg += f" ({len(rrt.bounded)} could not beat the plan: not searched further)"
         return PlanResult(Status.SUCCESS, msg, plans[0], plans[1:], timings, goalset, stats)
     finally:
         if own:

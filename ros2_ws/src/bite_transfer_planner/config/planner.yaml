@@ -99,8 +99,8 @@ planner:
     shortcut_iterations: 12
     # smooth the cheapest this many paths (the rest are alternatives); in [0, 10000]
     smooth_best: 3
-    # stop the h-BiRRT once no open goal's lower bound (distance + goal terms) is below the cheapest path found: the same plan, fewer alternatives (false: the paper's search of every goal tree)
-    rrt_stop_bound: true
+    # drop an open h-BiRRT goal tree once its lower bound (distance + goal terms) is above the cheapest path found, which it could not beat (false: the paper's search of every goal tree)
+    rrt_goal_bound: true
     # a calmer arm (0 = the paper): the weighted methods' edge cost adds this times the edge's joint travel sum |dq| [1/rad]; in [0, 100]
     joint_travel_weight: 0.0
     # trajectory timing: fork_tip speed bound [m/s]; in (0, inf)

@@ -24,9 +24,9 @@ def test_ce_plans_pass_the_exact_check(planner, preset):
     r = planner.plan(scene, "ce", seed=1)
     assert r.status is Status.SUCCESS, r.message
     plans = [r.plan] + r.alternatives
-    # the search stops once no open goal can beat the cheapest path (rrt_stop_bound): the goals
-    # reached and those it stopped for account for the goal trees not abandoned
-    assert len(plans) + r.stats["stopped_by_bound"] >= 5
+    # goal trees that cannot beat the cheapest path found are dropped (rrt_goal_bound): the goals
+    # reached and those dropped account for most of the 15
+    assert len(plans) + len(r.stats["bounded"]) >= 5
     assert [p.total_cost for p in plans] == sorted(p.total_cost for p in plans)
     for p in plans:
         ok, why = verify_plan(scene, p)
@@ -40,22 +40,39 @@ def test_ce_plans_pass_the_exact_check(planner, preset):
 
 
 @pytest.mark.parametrize("preset", PRESETS)
-def test_stopping_at_the_bound_keeps_the_plan(planner, preset):
-    # rrt_stop_bound ends the search once every open goal's lower bound (distance + goal terms) is
-    # above the cheapest path found: the same search up to there, so the same plan as the full
-    # search (the paper's), found sooner, and its goals a subset of the full search's
-    full = planner.plan(Scene.build("carrot", preset, params=PlannerParams(rrt_stop_bound=False)), "ce", seed=2)
+def test_the_goal_bound_drops_only_goals_that_cannot_win(planner, preset):
+    # rrt_goal_bound drops an open goal tree once its lower bound d(p_0, p_G) + goal terms is above
+    # the cheapest path found; the paper's search (off) grows every one.  Each dropped goal's bound
+    # lies above the plan chosen, and above every path the full search found to that goal
+    full = planner.plan(Scene.build("carrot", preset, params=PlannerParams(rrt_goal_bound=False)), "ce", seed=2)
     fast = planner.plan(Scene.build("carrot", preset), "ce", seed=2)
     assert full.status is fast.status is Status.SUCCESS
-    assert full.stats["stopped_by_bound"] == 0
-    np.testing.assert_array_equal(fast.plan.food_poses, full.plan.food_poses)
-    np.testing.assert_array_equal(fast.plan.joints, full.plan.joints)
-    assert fast.plan.total_cost == full.plan.total_cost
+    assert full.stats["bounded"] == []
+    cost = CostModel.for_method("ce", PlannerParams())
+    start = fast.plan.food_poses[0]
+    bound = {j: cost.distance(start, g.T_mouth_food) + cost.goal_terms(g) for j, g in enumerate(fast.goalset.goals)}
     reached = {p.goal_index for p in [fast.plan] + fast.alternatives}
-    assert reached <= {p.goal_index for p in [full.plan] + full.alternatives}
-    assert fast.stats["iterations"] <= full.stats["iterations"]
-    if fast.stats["stopped_by_bound"]:
-        assert fast.stats["iterations"] < full.stats["iterations"]
+    assert not reached & set(fast.stats["bounded"])
+    for j in fast.stats["bounded"]:
+        assert bound[j] > fast.plan.total_cost
+    for p in [full.plan] + full.alternatives:  # the bound is one: no path to a goal costs less
+        assert p.total_cost >= bound[p.goal_index] - 1e-9
+    assert fast.stats["iterations"] < full.stats["iterations"] or not fast.stats["bounded"]
+
+
+def test_the_goal_bound_plans_as_well_in_fewer_iterations(planner):
+    totals, iterations = {False: [], True: []}, {False: 0, True: 0}
+    for on in (False, True):
+        for preset in PRESETS:
+            for seed in (0, 1):
+                scene = Scene.build("carrot", preset, params=PlannerParams(rrt_goal_bound=on))
+                r = planner.plan(scene, "ce", seed=seed)
+                assert r.status is Status.SUCCESS, r.message
+                totals[on].append(r.plan.total_cost)
+                iterations[on] += r.stats["iterations"]
+    print(f"ce totals {np.mean(totals[False]):.4f} -> {np.mean(totals[True]):.4f}, iterations {iterations}")
+    assert np.mean(totals[True]) <= 1.02 * np.mean(totals[False])
+    assert iterations[True] < 0.9 * iterations[False]
 
 
 def test_deterministic_for_a_seed(planner):

@@ -5,6 +5,7 @@ Names are remapped under /logic_test so that no other planner in the domain answ
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 
@@ -101,7 +102,7 @@ def test_second_request_while_planning_is_busy_at_once(running, request_msg):
         while not first.done() and time.monotonic() < deadline:
             time.sleep(0.01)
         assert first.done() and first.result().status == Status.SUCCESS, first.result()
-        assert len(first.result().alternatives) > 5  # planned with K = 15
+        assert int(re.search(r"of (\d+) goals", first.result().message)[1]) > 6  # planned with K = 15
     finally:
         assert running.node.set_parameters([Parameter("n_clusters", value=6), Parameter("n_samples", value=60)])[0] \
             .successful

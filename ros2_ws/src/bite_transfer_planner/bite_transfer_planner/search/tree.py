@@ -18,9 +18,9 @@ it, (ii) the end pose has an IK solution within ``max_joint_step`` of its parent
 (IK continuity), and (iii) no other robot link crosses the face plane at the joint
 interpolation between them (C1). Paths get shortcut smoothing that never raises their cost;
 the cheapest path is the plan. Budgets: ``rrt_max_iterations`` and ``rrt_timeout``;
-deterministic for a seed.  With ``rrt_stop_bound`` (our departure, on by default) the search ends
-once every open goal's lower bound d(p_0, p_G) + goal terms is above the cheapest raw path's total
-(an edge costs at least its d): none of them could be chosen, so the plan is the full search's.
+deterministic for a seed.  With ``rrt_goal_bound`` (our departure, on by default) an open goal
+tree is dropped once its lower bound d(p_0, p_G) + goal terms is above the cheapest raw path's
+total (an edge costs at least its d): it could not be chosen over that path.
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ class HBiRRT:
         self.first_connection: float | None = None  # [perf_counter s] when the first goal tree connected
         self.raw_costs: dict[int, np.ndarray] = {}  # per connected goal: the method's cost of each path edge
         self.best_total = math.inf  # the cheapest raw path's total (edges + goal terms)
-        self.stopped_by_bound = 0  # open goal trees left when the bound stopped the search (rrt_stop_bound)
+        self.bounded: list[int] = []  # goal trees dropped by the bound (rrt_goal_bound)
         self._h: dict[tuple[int, int], np.ndarray] = {}  # _heuristic's values per (tree, goal)
         self._q_start = matrix_to_quat(self.t_start[:3, :3])
         self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
@@ -228,9 +228,12 @@ class HBiRRT:
         open_goals = list(range(len(self.goals)))
         attempts = np.zeros(len(self.goals), dtype=int)
         while open_goals and self.iterations < self.params.rrt_max_iterations:
-            if self.params.rrt_stop_bound and bool(np.all(self.goal_cost[open_goals] > self.best_total)):
-                self.stopped_by_bound = len(open_goals)  # none of them can beat the cheapest path found
-                break
+            if self.params.rrt_goal_bound and self.goal_cost[open_goals].max() > self.best_total:
+                # these cannot beat the cheapest path found
+                self.bounded += [j for j in open_goals if self.goal_cost[j] > self.best_total]
+                open_goals = [j for j in open_goals if self.goal_cost[j] <= self.best_total]
+                if not open_goals:
+                    break
             if time.perf_counter() > self.deadline:
                 self.timed_out = True
                 break
