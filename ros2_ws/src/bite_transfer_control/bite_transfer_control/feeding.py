@@ -7,11 +7,12 @@ the mouth, plan, execute the transfer, wait for the bite (the pull on the fork, 
 bite event), back out along the executed path reversed, re-perceive, and repeat until the food is
 gone (no food detected, or less than ``min_volume``) or ``max_bites``.  A goal starts by clearing
 the watchdog's latched faults (/watchdog/reset: refused while a cause remains, which ends the
-goal).  Every call into the graph goes through :class:`Parts` (the node implements it with its
-service and action clients); a part that fails raises :class:`PartFailed` with its own status
-and message, which end the goal
-ABORTED as ``"<stage>: <status>: <message>"``.  Cancel: the node stops the arm at once (it
-cancels the running /execute_bite goal); the loop then backs out if the fork was at the person.
+goal); a goal after one that ended with the fork at the person (stopped during the transfer) then
+backs out along that goal's path before anything else moves.  Every call into the graph goes
+through :class:`Parts` (the node implements it with its service and action clients); a part that
+fails raises :class:`PartFailed` with its own status and message, which end the goal ABORTED as
+``"<stage>: <status>: <message>"``.  Cancel: the node stops the arm at once (it cancels the running
+/execute_bite goal); the loop then backs out if the fork was at the person.
 
 Helpers: :func:`back_out_path` (the way out: the fork now, then the plan's waypoints reversed,
 expressed for the mouth the plan was made for) and :class:`ForceMonitor` (peak and mean contact
@@ -211,22 +212,29 @@ class ForceMonitor:
 
 def back_out_path(fork_now: np.ndarray, plan_poses: Sequence[np.ndarray], T_mouth_plan: np.ndarray,
                   T_mouth_now: np.ndarray) -> list[np.ndarray]:
-    """The way out of the mouth: the fork now, then the plan's waypoints from the one before its goal
-    back to its start, all as fork poses for the mouth the plan was made for (the follower re-anchors
-    them to the mouth as it moves).  ``fork_now`` (4, 4) in base at the mouth ``T_mouth_now``; the
-    plan's poses and ``T_mouth_plan`` in base.  The goal itself is left out: the fork is there
-    already, or deeper where the bite's pull moved it."""
+    """The way out of the mouth: the fork now, then the plan's waypoints back to its start from the
+    near end of the path segment the fork is nearest to, all as fork poses for the mouth the plan was
+    made for (the follower re-anchors them to the mouth as it moves).  ``fork_now`` (4, 4) in base at
+    the mouth ``T_mouth_now``; the plan's poses and ``T_mouth_plan`` in base.  A fork at the goal (or
+    deeper, where the bite's pull moved it) goes back from the waypoint before the goal; one stopped
+    part way (a stop during the transfer) goes back from the waypoint behind it, never first toward
+    the mouth."""
     if len(plan_poses) < 2:
         raise ValueError("a plan of at least two waypoints is needed to back out along it")
     now_for_plan = T_mouth_plan @ invert_transform(T_mouth_now) @ fork_now
-    return [now_for_plan, *[np.asarray(p, float) for p in reversed(plan_poses[:-1])]]
+    pts = np.array([np.asarray(p, float)[:3, 3] for p in plan_poses])
+    a, b, f = pts[:-1], pts[1:], now_for_plan[:3, 3]
+    ab = b - a
+    s = np.clip(np.einsum("ij,ij->i", f - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18), 0.0, 1.0)
+    nearest = int(np.argmin(np.linalg.norm(a + s[:, None] * ab - f, axis=1)))  # the segment [w_i, w_i+1]
+    return [now_for_plan, *[np.asarray(p, float) for p in reversed(plan_poses[:nearest + 1])]]
 
 
 class FeedingLoop:
     """One Feed goal over ``parts``; ``report(stage, detail, bite_index, remaining)`` is the feedback."""
 
     def __init__(self, parts: Parts, config: FeedConfig, report: Callable[[Stage, str, int, float], None],
-                 calibrated: bool = False):
+                 calibrated: bool = False, left_at_person: tuple | None = None):
         self.parts = parts
         self.config = config
         self.report = report
@@ -236,6 +244,14 @@ class FeedingLoop:
         self.at_person = False  # the fork is at or toward the person (a cancel then backs out)
         self._plan = None
         self._mouth = None
+        if left_at_person is not None:  # (plan, mouth) of an earlier goal that ended with the fork there
+            self._plan, self._mouth = left_at_person
+            self.at_person = True
+
+    def left_at_person(self) -> tuple | None:
+        """(plan, mouth) when the goal ended with the fork at or toward the person, not backed out
+        (a stop during the transfer, a failed back-out): the next goal backs out along it first."""
+        return (self._plan, self._mouth) if self.at_person and self._plan is not None else None
 
     def _enter(self, stage: Stage, detail: str, index: int, remaining: float) -> float:
         if self.parts.canceled():
@@ -264,6 +280,10 @@ class FeedingLoop:
         c = self.config
         self._enter(Stage.START, "the watchdog's latched faults cleared (refused while a cause remains)", 0, 0.0)
         self.parts.reset_watchdog()
+        if self.at_person:  # an earlier goal stopped with the fork at the person: out first, before anything moves
+            self._enter(Stage.BACK_OUT, "the last goal left the fork at the person: out along its path first", 0, 0.0)
+            self.parts.back_out(self._plan, self._mouth)
+            self.at_person = False
         if c.calibrate == "every_goal" or (c.calibrate == "once" and not self.calibrated):
             self._enter(Stage.CALIBRATE, "the F/T sensor's gravity and bias", 0, 0.0)
             detail = self.parts.calibrate()

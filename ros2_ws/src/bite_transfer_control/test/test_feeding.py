@@ -48,6 +48,20 @@ def test_back_out_path_expresses_the_fork_for_the_mouth_the_plan_was_made_for():
     np.testing.assert_allclose(first[:3, 3], [0.5, 0.0, 0.55], atol=1e-12)
 
 
+def test_back_out_path_of_a_fork_stopped_part_way_never_heads_for_the_mouth_first():
+    # a stop during the transfer left the fork between the second and third waypoints, nearer the
+    # third: the way out starts at the second (behind it), not at the one before the goal (ahead)
+    plan = [pose([0.3, 0.0, 0.5]), pose([0.4, 0.0, 0.5]), pose([0.5, 0.0, 0.5]), pose([0.58, 0.0, 0.55])]
+    mouth = pose([0.6, 0.0, 0.55], [0.0, -math.pi / 2, 0.0])
+    fork_now = pose([0.47, 0.003, 0.5])
+    path = back_out_path(fork_now, plan, mouth, mouth)
+    assert [p[0, 3] for p in path] == pytest.approx([0.47, 0.4, 0.3])
+    dist = [np.linalg.norm(p[:3, 3] - mouth[:3, 3]) for p in path]
+    assert dist == sorted(dist)  # every step away from the mouth
+    # stopped before the first waypoint: straight back to the start
+    assert len(back_out_path(pose([0.32, 0.0, 0.5]), plan, mouth, mouth)) == 2
+
+
 def test_back_out_path_needs_two_waypoints():
     with pytest.raises(ValueError, match="two waypoints"):
         back_out_path(np.eye(4), [np.eye(4)], np.eye(4), np.eye(4))

@@ -60,6 +60,7 @@ class FeedingCoordinator(Node):
         self.add_post_set_parameters_callback(lambda _p: self._reload())
         self.parts = GraphParts(self, self.settings)
         self.calibrated = False
+        self.left_at_person = None  # (plan, mouth) of a goal that stopped with the fork at the person
         self._busy = threading.Lock()
         self._server = ActionServer(self, Feed, "/feed", execute_callback=self._execute,
                                     goal_callback=lambda _g: GoalResponse.ACCEPT, cancel_callback=self._on_cancel,
@@ -98,7 +99,8 @@ class FeedingCoordinator(Node):
             return Feed.Result(status=int(FeedStatus.INVALID), message=problem, stage="")
         try:
             self.parts.cancel_requested = False
-            loop = FeedingLoop(self.parts, self.config, self._reporter(goal_handle), calibrated=self.calibrated)
+            loop = FeedingLoop(self.parts, self.config, self._reporter(goal_handle), calibrated=self.calibrated,
+                               left_at_person=self.left_at_person)
             try:
                 w = goal.weights
                 weights = (w.beta_e, w.beta_c, w.gamma_c)
@@ -109,6 +111,7 @@ class FeedingCoordinator(Node):
                 self.parts.stop_arm()
                 result = FeedResult(FeedStatus.ABORTED, f"{loop.stage}: internal error: {exc!r}", loop.stage)
             self.calibrated = loop.calibrated
+            self.left_at_person = loop.left_at_person()  # the next goal backs out along it first
         finally:
             self._busy.release()
         if result.status == FeedStatus.ABORTED:
