@@ -94,6 +94,18 @@ def test_the_snapshot_is_json_and_keeps_10_s_of_force():
     assert s.snapshot()["food_choice"] is True
 
 
+def test_a_feedback_after_its_goals_result_is_dropped():
+    s = PageState(0.25, 3.0)
+    s.start_feed()
+    s.set_feedback("execute", "to the mouth", 1, 12.5e-6, goal=b"a" * 16)
+    s.set_result("CANCELED", "canceled during execute; the back-out failed", 0, 12.5e-6, 12.5e-6, goal=b"a" * 16)
+    s.set_feedback("back_out", "canceled: backing out", 1, 12.5e-6, goal=b"a" * 16)  # (late)
+    assert not s.snapshot()["feed"]["active"]
+    s.start_feed()
+    s.set_feedback("perceive", "", 0, 12.5e-6, goal=b"b" * 16)  # the next goal's is kept
+    assert s.snapshot()["feed"]["active"] and s.snapshot()["feed"]["stage"] == "perceive"
+
+
 @pytest.mark.parametrize("host, ok", [("127.0.0.1", True), ("localhost", True), ("::1", True),
                                       ("0.0.0.0", False), ("192.168.1.5", False)])
 def test_loopback_is_told_apart(host, ok):

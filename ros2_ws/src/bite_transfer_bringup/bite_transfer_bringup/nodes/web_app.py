@@ -171,7 +171,7 @@ class WebApp(Node):
 
     def _on_feedback(self, msg) -> None:
         fb = msg.feedback
-        self.state.set_feedback(fb.stage, fb.detail, fb.bite_index, fb.remaining_volume)
+        self.state.set_feedback(fb.stage, fb.detail, fb.bite_index, fb.remaining_volume, bytes(msg.goal_id.uuid))
 
     # ---- the page's commands (called from the server's worker threads)
     def on_command(self, cmd: Command) -> tuple[bool, str]:
@@ -224,7 +224,7 @@ class WebApp(Node):
         with self._lock:
             self._goal = handle
         self.state.start_feed()
-        handle.get_result_async().add_done_callback(self._on_result)
+        handle.get_result_async().add_done_callback(lambda f, h=handle: self._on_result(f, bytes(h.goal_id.uuid)))
         w = ", ".join(f"{x:.3g}" for x in cmd.weights)
         return True, f"feeding{' ' + food if food else ''}: {cmd.max_bites} bite(s), method {cmd.method}, " \
                      f"weights ({w})"
@@ -244,14 +244,14 @@ class WebApp(Node):
             return False, f"food: {res.message}"
         return True, res.message
 
-    def _on_result(self, future) -> None:
+    def _on_result(self, future, goal: bytes) -> None:
         r = future.result().result
         names = {Feed.Result.SUCCEEDED: "SUCCEEDED", Feed.Result.ABORTED: "ABORTED", Feed.Result.CANCELED: "CANCELED",
                  Feed.Result.INVALID: "INVALID"}
         with self._lock:
             self._goal = None
         self.state.set_result(names.get(r.status, str(r.status)), r.message, r.bites, r.remaining_volume,
-                              r.initial_volume)
+                              r.initial_volume, goal)
 
     def destroy_node(self) -> None:
         self.server.stop()

@@ -78,6 +78,7 @@ class PageState:
         self.twist = {"speed": 0.0, "t": None}
         self.food_choice = False  # whether the page may choose the food (a food service is there)
         self.viewers = 0  # pages connected (the node makes camera JPEGs only while one is)
+        self._finished: deque = deque(maxlen=64)  # goal ids whose result came (their late feedback is stale)
 
     # ---- writers (the node)
     def add_force(self, t: float, magnitude: float) -> None:
@@ -87,8 +88,13 @@ class PageState:
             while self.forces and self.forces[0][0] < t - self.force_window:
                 self.forces.popleft()
 
-    def set_feedback(self, stage: str, detail: str, bite_index: int, remaining: float) -> None:
+    def set_feedback(self, stage: str, detail: str, bite_index: int, remaining: float, goal: bytes = b"") -> None:
+        """A /feed feedback of goal id ``goal``; one of a goal whose result came already is dropped (feedback
+        and result travel apart: the cancel's last "back_out" feedback, arriving after the CANCELED result,
+        had the page show a feed running for good and its buttons disabled)."""
         with self.lock:
+            if goal and goal in self._finished:
+                return
             f = self.feed
             f.update(active=stage != "done", stage=stage, detail=detail, bite_index=int(bite_index),
                      remaining_cm3=_cm3(remaining))
@@ -102,8 +108,11 @@ class PageState:
             self.feed.update(active=True, stage="start", detail="goal sent", bite_index=0, bites=0,
                              status="", message="", initial_cm3=None)
 
-    def set_result(self, status: str, message: str, bites: int, remaining: float, initial: float) -> None:
+    def set_result(self, status: str, message: str, bites: int, remaining: float, initial: float,
+                   goal: bytes = b"") -> None:
         with self.lock:
+            if goal:
+                self._finished.append(goal)
             self.feed.update(active=False, status=status, message=message, bites=int(bites),
                              remaining_cm3=_cm3(remaining), initial_cm3=_cm3(initial))
 
