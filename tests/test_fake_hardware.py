@@ -532,7 +532,9 @@ def test_set_person_moves_the_mouth(sim):
     try:
         res = sim.call(sim.person_client, req)
         assert res.status == SetPerson.Response.SUCCESS, res.message
-        ys = [m.pose.position.y for m in sim.collect("/sim/mouth_state", 2.2)]
+        # three periods: a host stall across one trough (the hypervisor took 19 % in a fresh clone, and one
+        # 2.2 s window ended at -16 mm) still leaves the others
+        ys = [m.pose.position.y for m in sim.collect("/sim/mouth_state", 6.2)]
         assert max(ys) == pytest.approx(0.02, abs=0.002) and min(ys) == pytest.approx(-0.02, abs=0.002)
         msg = sim.latest("/sim/mouth_state")
         assert msg.width == pytest.approx(0.05) and msg.pose.position.x == pytest.approx(0.62)

@@ -194,8 +194,11 @@ def test_invalid_goal_and_a_failing_part(feeding_graph):
         r = wait(planner.call_async(SetParameters.Request(parameters=[_int_parameter("rrt_max_iterations", value)])),
                  10.0, "set")
         assert r.results[0].successful, r.results[0].reason
-        if value == 1:
+        for attempt in range(3 if value == 1 else 0):  # counted reruns of a goal a stalled stream ended first
             res, stages = _run_goal(watcher, client, Feed.Goal(max_bites=1))
+            if res.stage == "plan" or not host_stall(res.message) or attempt == 2:
+                break
+            print(f"failing part: the host stalled the graph before the plan ({res.message}); run {attempt + 2} of 3")
     print(res.message, [s for _, s in stages])
     assert res.status == Feed.Result.ABORTED and res.stage == "plan", res.message
     assert "PLANNING_FAILED" in res.message
