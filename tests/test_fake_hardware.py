@@ -243,8 +243,8 @@ def fresh_counters(sim) -> dict:
 
 
 def motion_of(poses, nominal: float):
-    """The motion in a /ee_pose log [(stamp, xyz)]: (stamps, xyz, speed over the clean intervals,
-    time the physics lost, first and last moving stamps).  An interval between two samples is
+    """The motion in a /ee_pose log [(stamp, xyz)]: (xyz, speed over the clean intervals, time the
+    physics lost, the last moving stamp).  An interval between two samples is
     ``nominal`` (the state period) or a few of them (best-effort messages lost).  One longer than
     MAX_LAG + nominal / 2 may hold a re-anchor of the physics clock (MAX_LAG 50 ms: the loop fell
     behind real time and skipped that time, the stamps jump ahead of the motion) or many lost
@@ -259,7 +259,7 @@ def motion_of(poses, nominal: float):
     clean = dt < MAX_LAG + nominal / 2
     speed = dx[clean].sum() / dt[clean].sum()
     lost = float(np.clip(dt[~clean] - dx[~clean] / speed, 0.0, None).sum())
-    return stamps, xyz, speed, lost, stamps[a], stamps[b]
+    return xyz, speed, lost, stamps[b]
 
 
 def test_a_constant_twist_moves_the_tip_and_it_stops_without_commands(sim):
@@ -280,7 +280,7 @@ def test_a_constant_twist_moves_the_tip_and_it_stops_without_commands(sim):
         time.sleep(0.4)
         dropped = int(fresh_counters(sim)["commands dropped (stale)"]) - stale
         poses = [(to_seconds(msg.header.stamp), pose_matrix(msg.pose)[:3, 3]) for _, msg in sim.since("/ee_pose", m)]
-        stamps, xyz, speed, lost, began, ended = motion_of(poses, nominal)
+        xyz, speed, lost, ended = motion_of(poses, nominal)
         # the arm's command timeout ran out before the stream ended: in the physics' steps, no
         # command came for 0.1 s (its executor thread starved while the loop caught up)
         paused = sum(to_seconds(h.stamp) < last for _, h in sim.since("/sim/arm_stopped", m_stop))

@@ -192,8 +192,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         # Raw paths for every reached goal; the cheapest few are smoothed (smoothing never
         # raises a cost, so a smoothed path can only overtake raw ones), then all are ranked.
         # (edge costs as the search computed them when each goal tree connected)
-        raw_costs = rrt.raw_costs
-        plans = [make_plan(scene, method, cost, rrt.comfort, goalset.goals[k], k, *rrt.path(k), raw_costs[k])
+        plans = [make_plan(scene, method, cost, rrt.comfort, goalset.goals[k], k, *rrt.path(k), rrt.raw_costs[k])
                  for k in sorted(rrt.connections)]
         plans.sort(key=lambda p: p.total_cost)
         for n, raw in enumerate(plans[:params.smooth_best]):
@@ -201,7 +200,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             # same whatever else the search reached
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
-                                            params.rrt_step, raw_costs[raw.goal_index])
+                                            params.rrt_step, rrt.raw_costs[raw.goal_index])
             plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
                                  raw.goal_index, poses, joints, costs)
         plans.sort(key=lambda p: p.total_cost)

@@ -228,12 +228,6 @@ class HBiRRT:
         open_goals = list(range(len(self.goals)))
         attempts = np.zeros(len(self.goals), dtype=int)
         while open_goals and self.iterations < self.params.rrt_max_iterations:
-            if self.params.rrt_goal_bound and self.goal_cost[open_goals].max() > self.best_total:
-                # these cannot beat the cheapest path found
-                self.bounded += [j for j in open_goals if self.goal_cost[j] > self.best_total]
-                open_goals = [j for j in open_goals if self.goal_cost[j] <= self.best_total]
-                if not open_goals:
-                    break
             if time.perf_counter() > self.deadline:
                 self.timed_out = True
                 break
@@ -260,6 +254,9 @@ class HBiRRT:
             # the joining edge and the goal tree's (costed by distance while searching) costed now
             self.raw_costs[k] = edge_costs(self.cost, self.comfort, *self.path(k), self.path_costs(k))
             self.best_total = min(self.best_total, float(self.raw_costs[k].sum()) + self.cost.goal_terms(self.goals[k]))
+            if self.params.rrt_goal_bound:  # (the bound only tightens here: the goals' lower bounds are fixed)
+                self.bounded += [j for j in open_goals if self.goal_cost[j] > self.best_total]  # cannot beat it
+                open_goals = [j for j in open_goals if self.goal_cost[j] <= self.best_total]
 
     # --- paths ---------------------------------------------------------------------------
     def path(self, k: int) -> tuple[np.ndarray, np.ndarray]:
