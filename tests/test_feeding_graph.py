@@ -227,10 +227,12 @@ def test_cancel_during_the_transfer_stops_and_backs_out(feeding_graph):
         # the cancel once the fork has come 2 cm along the transfer (a loaded host started the motion
         # more than 1 s after the stage began: a cancel at 1 s found the fork still at its start), or
         # 15 s into the stage (the test then fails on the distance)
-        if not stages or stages[-1][1] != "execute":
+        if len(stages) < 2 or stages[-1][1] != "execute":
             return False
         with watcher.lock:
-            before = next((p for t, p in reversed(watcher.poses) if t < stages[-1][0]), None)
+            # the fork before the transfer: at the plan's feedback (it stands still from there to the
+            # transfer; in a CI run the execute feedback came with the fork 34 mm on its way already)
+            before = next((p for t, p in reversed(watcher.poses) if t < stages[-2][0]), None)
             if before is None:
                 return False
             start, fork = np.array(before[:3]), np.array(watcher.poses[-1][1][:3])
