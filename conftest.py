@@ -39,6 +39,20 @@ def _steal_since(start) -> str:
 
 _RUN_START = _cpu_times()
 
+# ---- a test that runs ROS nodes as processes over DDS (marker ros_graph) and fails is run once more,
+# reported as a rerun ("R" in the summary, "N rerun" at the end): ROS 2's own CI does the same for its
+# launch tests (colcon test --retest-until-pass).  Their failures on this shared 2-core host are mostly
+# a stalled stream or a late callback; one that fails twice fails the run.  BITE_TRANSFER_RERUNS=0 turns it off.
+RERUNS = int(os.environ.get("BITE_TRANSFER_RERUNS", "1"))
+
+
+def pytest_collection_modifyitems(config, items):
+    if RERUNS <= 0 or not config.pluginmanager.hasplugin("rerunfailures"):
+        return
+    for item in items:
+        if item.get_closest_marker("ros_graph") is not None and item.get_closest_marker("flaky") is None:
+            item.add_marker(pytest.mark.flaky(reruns=RERUNS, reruns_delay=2))
+
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item):
@@ -49,10 +63,18 @@ def pytest_runtest_setup(item):
 def pytest_runtest_makereport(item, call):
     outcome = yield
     report = outcome.get_result()
+    if report.failed and item.get_closest_marker("ros_graph") is not None:
+        crash = getattr(report.longrepr, "reprcrash", None)
+        _FAILED_ATTEMPTS.append((item.nodeid, report.when, crash.message.splitlines()[0][:200] if crash else ""))
     if report.failed:
         steal = _steal_since(getattr(item, "_steal_start", None))
         report.sections.append(("host", f"the hypervisor took (steal) {steal} from setup to this phase of the test"))
 
 
+_FAILED_ATTEMPTS: list[tuple[str, str, str]] = []  # (test, phase, the first line of its error) of every failed try
+
+
 def pytest_terminal_summary(terminalreporter):
+    for nodeid, when, message in _FAILED_ATTEMPTS:  # (a rerun that passed hides its first error otherwise)
+        terminalreporter.write_line(f"failed try ({when}): {nodeid}: {message}")
     terminalreporter.write_line(f"host: the hypervisor took (steal) {_steal_since(_RUN_START)} during this run")

@@ -31,6 +31,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosproc import ROOT, process
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")
 CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_control", "config", "admittance_controller.yaml")
 KI = 0.05  # [m/s per N s] a non-zero integral makes the law's comparison a real one

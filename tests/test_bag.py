@@ -39,6 +39,8 @@ from rosbags.rosbag2 import Reader
 from rosproc import ROOT, process
 from sensor_msgs.msg import Image
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 DOMAIN = 47  # this module's own ROS_DOMAIN_ID (no other test module uses it; the fixture checks it is quiet)
 ENV = {"ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")

@@ -17,6 +17,8 @@ import pytest
 import yaml
 from rosproc import ROOT, _normal_policy
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")
 # This module's own DDS domain (the others run in conftest's): a node of the same name left by another
 # module would otherwise count as up.  OTHER_DOMAIN: a node there never shows in this one's graph.

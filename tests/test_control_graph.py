@@ -60,7 +60,7 @@ from rosproc import ROOT, host_stall, process
 #   rest of that second: rt_throttled was set in 38 of 695 samples of /sys/kernel/debug/sched/debug
 #   (5.5 %), and 52-70 ms silences stopped 3-8 of 15 tests a run.  Without the throttle
 #   (sched_rt_runtime_us -1) the harness below the graph starved instead (goals accepted 1.3 s late).
-pytestmark = pytest.mark.control_graph
+pytestmark = [pytest.mark.control_graph, pytest.mark.ros_graph]
 PLANNER_CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

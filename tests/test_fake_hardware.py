@@ -40,6 +40,8 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")
 CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_control", "config", "fake_hardware.yaml")
 

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import time
 
+import pytest
 import rclpy
 from bite_transfer_core.ros.time import to_seconds
 from rosproc import process
 from test_fake_hardware import Probe, fake_hardware_argv
+
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
 
 
 def test_use_sim_time_publishes_the_clock_and_runs_faster_than_real_time():

@@ -24,6 +24,8 @@ import psutil
 import pytest
 from rosproc import ROOT, host_stall
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 DOMAIN = 1 + (int(os.environ.get("ROS_DOMAIN_ID", "0")) + 60) % 101
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
        "PYTHONUNBUFFERED": "1"}

@@ -41,6 +41,8 @@ from test_fake_hardware import (
     running,
 )
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 STATUS = "/ft_compensator/status"
 COMPENSATED = "/ft_sensor/compensated"
 

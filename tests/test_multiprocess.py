@@ -16,6 +16,8 @@ from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosproc import process, python_script, ros_node
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 PEER = os.path.join(os.path.dirname(__file__), "peers", "interface_peer.py")
 
 

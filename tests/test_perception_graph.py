@@ -16,7 +16,7 @@ from __future__ import annotations
 import pytest
 from bite_transfer_bringup.perception_bench import food_errors, food_graph, run_food, within_bounds
 
-pytestmark = pytest.mark.control_graph
+pytestmark = [pytest.mark.control_graph, pytest.mark.ros_graph]
 
 
 @pytest.fixture(scope="module")

@@ -36,6 +36,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosproc import ROOT, process, ros_node
 from visualization_msgs.msg import Marker, MarkerArray
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 CLI = os.path.join(ROOT, ".venv", "bin", "bite-transfer")
 CONFIG = os.path.join(ROOT, "ros2_ws", "src", "bite_transfer_planner", "config", "planner.yaml")
 SMALL = ["-p", "n_samples:=60", "-p", "n_clusters:=6"]

@@ -16,6 +16,8 @@ import os
 import pytest
 from rosproc import ROOT
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 DATA = os.path.join(ROOT, "tests", "data", "replay")
 CASES = sorted(d for d in os.listdir(DATA) if os.path.isfile(os.path.join(DATA, d, "case.json"))) \
     if os.path.isdir(DATA) else []

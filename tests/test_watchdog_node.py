@@ -32,6 +32,8 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from test_fake_hardware import CLI, Probe, fake_hardware_argv
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 CONFIG = os.path.join(os.path.dirname(CLI), "..", "..", "ros2_ws", "src", "bite_transfer_control", "config",
                       "watchdog.yaml")
 WATCHDOG_ARGV = [CLI, "run", "bite_transfer_control", "watchdog", "--ros-args", "--params-file", CONFIG]

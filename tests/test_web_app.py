@@ -32,6 +32,8 @@ import numpy as np
 import pytest
 from rosproc import ROOT, host_stall, process
 
+pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
+
 # The tests on the graph are marked web_app: `make test-web` runs them; `make test` leaves them out until
 # they hold on two loaded cores (the graph's streams stall there and end feeds before what is tested).
 # (their timeout covers the graph's start in the first one's setup: 70-180 s on two contended cores)
