@@ -69,6 +69,10 @@ class TwistLog:
         self._sub = PolledSubscription(self.node, TwistStamped, "/cmd_twist", best_effort(1000), raw=True)
         self.node.create_timer(0.05, self._drain)
         self._reset = self.node.create_client(Trigger, "/sim/reset")
+        from bite_transfer_msgs.action import Feed
+
+        self.stage = ""  # the coordinator's stage, from its /feed feedback (the page's may lag by seconds)
+        self.node.create_subscription(Feed.Impl.FeedbackMessage, "/feed/_action/feedback", self._on_feedback, 10)
         self._trigger = Trigger.Request
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -95,11 +99,25 @@ class TwistLog:
         assert done.wait(10.0), "no answer from /sim/reset"
         time.sleep(1.0)
 
+    def _on_feedback(self, msg) -> None:
+        self.stage = msg.feedback.stage
+
     def since(self, t: float) -> list[tuple[float, float]]:
         return [x for x in list(self.log) if x[0] >= t]
 
     def moving(self, within: float = 0.3, speed: float = 0.003) -> bool:
         return any(v > speed for _, v in self.since(time.time() - within))
+
+    def moving_for(self, speed: float = 0.003, gap: float = 0.2) -> float:
+        """[s] how long the arm has been moving (twists above ``speed`` with no pause over ``gap``); 0 when
+        it is not moving now."""
+        runs = [t for t, v in sorted(self.since(time.time() - 30.0)) if v > speed]
+        if not runs or time.time() - runs[-1] > gap:
+            return 0.0
+        k = len(runs) - 1
+        while k > 0 and runs[k] - runs[k - 1] <= gap:
+            k -= 1
+        return runs[-1] - runs[k]
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -124,8 +142,8 @@ def web_graph(tmp_path_factory):
                  "fake_hardware": {"head_motion_amplitude": [0.0, 0.0, 0.0], "head_motion_period": 0.0},
                  "food_perception": {"active": False, "passive_window": 1.5}}
     shots = tmp_path_factory.mktemp("web_app_screens")
-    graph = Graph(None, overrides=overrides, log_dir=str(tmp_path_factory.mktemp("web_app_logs")),
-                  kill_with_parent=False)
+    logs = tmp_path_factory.mktemp("web_app_logs")
+    graph = Graph(None, overrides=overrides, log_dir=str(logs), kill_with_parent=False)
     rclpy.init()
     twists = pw = browser = None
     try:
@@ -135,7 +153,7 @@ def web_graph(tmp_path_factory):
         pw = sync_playwright().start()
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
         yield {"graph": graph, "url": f"http://127.0.0.1:{port}/", "twists": twists, "browser": browser,
-               "shots": shots}
+               "shots": shots, "logs": logs}
     finally:
         if browser is not None:
             browser.close()
@@ -290,28 +308,51 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
         line = (abs(plot[:, :, 0] - 11) < 40) & (abs(plot[:, :, 1] - 79) < 40) & (plot[:, :, 2] > 130)
         assert line.sum() > 50, "the force curve is not drawn"
         shot(page, shots / "3_bitten.png")
-        # the second transfer: STOP while the arm moves
+        # the second transfer: STOP while the arm moves, in the first seconds of its motion, by the coordinator's
+        # own feedback (a press judged by the page's stage came with the fork at the goal or backing out: the
+        # page's stage lagged the motion by seconds on two loaded cores)
         def moving(s) -> bool:
-            return s["feed"]["active"] and s["feed"]["stage"] == "execute" and twists.moving()
-        s = wait_state(page, lambda s: moving(s) or not s["feed"]["active"], BITE_TIMEOUT, "the second transfer")
-        if not moving(s):  # (the feed ended: a stall, or the food gone) one more bite to stop in
-            print(f"the second transfer did not come ({s['feed']['message']}): one more bite")
+            return s["feed"]["active"] and twists.stage == "execute" and 0.2 < twists.moving_for() < 3.0
+        under_way = False  # (a transfer just started from the page)
+        for attempt in range(3):
+            if not under_way:
+                s = wait_state(page, lambda s: moving(s) or not s["feed"]["active"], BITE_TIMEOUT, "a transfer")
+            if not under_way and not moving(s):  # (the feed ended: a stall, or the food gone) one more bite
+                print(f"the transfer did not come ({s['feed']['message']}): one more bite")
+                twists.sim_reset()
+                feed_until(page, twists, "#next", moving, "a transfer under way")
+            page.click("#stop", no_wait_after=True)
+            t_press = page.evaluate("window.bite.stopAt") / 1000.0
+            time.sleep(1.5)
+            after = sorted(twists.since(t_press))
+            before = [v for t, v in twists.since(t_press - 0.15) if t < t_press]
+            if any(v >= 0.003 for v in before) or attempt == 2:
+                break
+            # (the fork came to rest between the check and the click: the stop is not timed by this press)
+            print(f"STOP: the arm was not moving in the 150 ms before the press: not timed; again ({attempt + 2} of 3)")
+            wait_state(page, lambda s: not s["feed"]["active"], 60.0, "the feed ended")
+            page.click("#reset", no_wait_after=True, timeout=90000)
+            wait_state(page, lambda s: s["watchdog"]["level"] in ("OK", "WARN"), 10.0, "the watchdog reset")
             twists.sim_reset()
             feed_until(page, twists, "#next", moving, "a transfer under way")
-        page.click("#stop", no_wait_after=True)
-        t_press = page.evaluate("window.bite.stopAt") / 1000.0
-        time.sleep(1.5)
-        after = sorted(twists.since(t_press))
+            under_way = True
+        assert any(v >= 0.003 for v in before), "the arm was not moving at the press in 3 tries: the stop is not timed"
         assert after, "no /cmd_twist stamped after the press reached this test (the stop cannot be timed)"
         assert after[-1][1] < 1e-9, "the arm still moves 1.5 s after STOP"
         # the stop: the first stamp from which every /cmd_twist is zero (a zero of the motion itself before it,
         # where the nominal passes through zero, is not the stop)
-        moving = [t for t, v in after if v >= 1e-9]
-        zero = next(t for t, v in after if v < 1e-9 and (not moving or t > moving[-1]))
+        moving_twists = [t for t, v in after if v >= 1e-9]
+        zero = next(t for t, v in after if v < 1e-9 and (not moving_twists or t > moving_twists[-1]))
         first = next(t for t, v in after if v < 1e-9)
         latency = zero - t_press
+        for name in sorted(os.listdir(web_graph["logs"])):  # where the stop went: page, watchdog, admittance
+            with open(web_graph["logs"] / name, errors="replace") as f:
+                for line in f:
+                    if "STOP from the page" in line or "ESTOP" in line or "zero twists" in line:
+                        print(f"{name}: {line.rstrip()[:300]}")
         print(f"STOP: /cmd_twist zero from {latency * 1e3:.0f} ms after the press on (by its stamps; the first "
-              f"zero at {(first - t_press) * 1e3:.0f} ms, {len(moving)} moving twists after the press)")
+              f"zero at {(first - t_press) * 1e3:.0f} ms, {len(moving_twists)} moving twists after the press; the "
+              f"press at {t_press:.3f} on the page's clock)")
         assert latency <= 0.2
         s = wait_state(page, lambda s: s["watchdog"]["level"] == "FAULT" and "ESTOP" in s["watchdog"]["message"],
                        5.0, "the e-stop on the page")

@@ -111,5 +111,9 @@ nodes:
     package: bite_transfer_bringup
     executable: web_app
     parameter_files: ["$(find-pkg-share bite_transfer_bringup)/config/web_app.yaml"]
-    # (no nice: the loops, the camera and the tracker run under SCHED_FIFO above it anyway; at nice 5 the
-    # page got 4 updates and under one camera frame a second on two cores)
+    # STOP is a safety command: first among the normal-policy processes, outside the real-time budget (the
+    # kernel's throttle of the SCHED_FIFO loops is what silences the streams on two cores). From the click in a
+    # Chromium on the same two cores to the server (tests/test_web_app.py): at nice 0 138 and 391 ms (2 runs), at
+    # FIFO 10 1, 5, 249 and 260 ms, at nice -10 6, 8 and 698 ms: the browser beside the graph is most of it; the
+    # server to the watchdog took 2-100 ms. (At nice 5 the page got 4 updates and under one frame a second.)
+    nice: -10

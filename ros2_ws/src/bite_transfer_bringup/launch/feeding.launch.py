@@ -58,5 +58,5 @@ def generate_launch_description() -> LaunchDescription:
              output="screen"),
         Node(package="bite_transfer_bringup", executable="web_app", name="web_app",
              parameters=[os.path.join(bringup, "config", "web_app.yaml")],
-             output="screen"),
+             prefix="nice -n -10", output="screen"),
     ])

@@ -186,15 +186,32 @@ class WebApp(Node):
             return False, f"{cmd.type}: internal error: {exc}"
 
     def _stop(self) -> tuple[bool, str]:
+        return self.finish_stop(self.send_stop())
+
+    def send_stop(self) -> tuple:
+        """The e-stop request and the feed's cancel, sent at once on the caller's thread (the server
+        calls it in its event loop as the command comes: a worker thread took 150 ms to start on two
+        loaded cores); what :meth:`finish_stop` waits on.  Never blocks."""
+        t_in = time.time()
         if not self._estop.service_is_ready():
-            return False, "stop: the watchdog's /watchdog/estop is not available: use the hardware e-stop"
+            return None, t_in
         future = self._estop.call_async(Trigger.Request())
         with self._lock:
             goal = self._goal
         if goal is not None:
             goal.cancel_goal_async()
+        return future, t_in
+
+    def finish_stop(self, sent: tuple) -> tuple[bool, str]:
+        """The watchdog's answer to :meth:`send_stop`'s request (within 1 s): (ok, message)."""
+        future, t_in = sent
+        if future is None:
+            return False, "stop: the watchdog's /watchdog/estop is not available: use the hardware e-stop"
         res = wait_future(future, 1.0)
-        self.get_logger().warning(f"STOP from the page: {res.message if res else 'no answer within 1 s'}")
+        # (the command's arrival on the wall clock and the answer's delay: a slow stop is then placed
+        # between the page, this node and the watchdog from the logs)
+        self.get_logger().warning(f"STOP from the page: {res.message if res else 'no answer within 1 s'} (sent at "
+                                  f"{t_in:.3f}, answered after {(time.time() - t_in) * 1e3:.0f} ms)")
         return (True, f"stopped: {res.message}") if res is not None else (False, "stop: no answer within 1 s")
 
     def _call(self, client, name: str, timeout: float) -> tuple[bool, str]:

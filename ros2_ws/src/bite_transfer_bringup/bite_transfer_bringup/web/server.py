@@ -8,7 +8,9 @@
 
 Every route needs ``?token=T`` (or the header ``X-Bite-Token: T``) when a token is set; a
 WebSocket must come from the page's own origin.  ``actions.on_command(Command) -> (ok, message)``
-is the node's; it runs in a worker thread, so a slow service never blocks the stream.  When the
+is the node's; it runs in a worker thread, so a slow service never blocks the stream.  A stop is
+sent at once from the event loop (``actions.send_stop()``: it never blocks), and only the wait
+for its answer (``actions.finish_stop(sent) -> (ok, message)``) goes to a worker thread.  When the
 socket that started a feed closes and ``stop_on_disconnect`` is on, the node gets a ``stop``.
 """
 
@@ -23,7 +25,7 @@ import time
 from dataclasses import dataclass
 from urllib.parse import urlparse
 
-from bite_transfer_bringup.web.commands import MAX_COMMAND_BYTES, Command, CommandError, parse_command
+from bite_transfer_bringup.web.commands import MAX_COMMAND_BYTES, CommandError, parse_command
 from bite_transfer_bringup.web.state import PageState
 
 STATIC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "static")
@@ -63,7 +65,10 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
             cmd = parse_command(obj)
         except CommandError as exc:
             return {"ok": False, "message": str(exc)}
-        ok, message = await asyncio.to_thread(actions.on_command, cmd)
+        if cmd.type == "stop":  # sent from this loop at once; only the wait for its answer goes to a thread
+            ok, message = await asyncio.to_thread(actions.finish_stop, actions.send_stop())
+        else:
+            ok, message = await asyncio.to_thread(actions.on_command, cmd)
         if ok and cmd.type in ("start", "next_bite"):
             owners["feed"] = who
         state.event(f"{cmd.type}: {'ok' if ok else 'refused'}: {message}")
@@ -144,7 +149,7 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
                 owners["feed"] = None
                 if config.stop_on_disconnect and state.snapshot()["feed"]["active"]:
                     log("the page that started the feed disconnected: stop (stop_on_disconnect)")
-                    ok, message = await asyncio.to_thread(actions.on_command, Command("stop"))
+                    ok, message = await asyncio.to_thread(actions.finish_stop, actions.send_stop())
                     state.event(f"browser disconnected: stop: {message}")
 
     routes = [Route("/", page), Route("/api/state", api_state), Route("/api/command", api_command, methods=["POST"]),
