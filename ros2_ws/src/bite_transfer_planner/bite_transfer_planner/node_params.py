@@ -127,6 +127,10 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
        "cheapest path found, which it could not beat (false: the paper's search of every goal tree)"),
     _p("joint_travel_weight", "a calmer arm (0 = the paper): the weighted methods' edge cost adds this times "
        "the edge's joint travel sum |dq|", "1/rad", range=Range(0.0, 100.0, "[]")),
+    _p("joint_shortcut_iterations", "a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path "
+       "by the straight joint-space motion (the whole path first)", range=Range(0, 100_000)),
+    _p("joint_shortcut_tolerance", "the joint-space shortcuts keep the path's cost g within (1 + this) times the "
+       "shortcut path's", range=Range(0.0, 10.0, "[]")),
     _p("max_linear_speed", "trajectory timing: fork_tip speed bound", "m/s", range=POSITIVE),
     _p("max_angular_speed", "trajectory timing: fork_tip rotation speed bound", "rad/s", range=POSITIVE),
     _p("max_joint_speed", "trajectory timing: joint speed bound", "rad/s", range=POSITIVE),

@@ -107,6 +107,13 @@ class PlannerParams:
     # this times the joint travel sum |dq| of the edge (costs.model.CostModel.edge)
     joint_travel_weight: float = 0.0
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
+    # Our departure for a calmer arm (0 = off, the paper): after the shortcut, this many attempts to
+    # replace a stretch of a smoothed path by the straight joint-space motion (the whole path first),
+    # kept when valid and with less joint travel while the path's cost g stays within (1 +
+    # joint_shortcut_tolerance) of the shortcut path's (search/smoothing.joint_shortcut; the goal and its
+    # costs never change)
+    joint_shortcut_iterations: int = 0
+    joint_shortcut_tolerance: float = 0.1
     # Our departure (speed; False = the paper's search, every goal tree grown until connected or
     # abandoned): drop an open goal tree once its lower bound d(p_0, p_G) + goal terms (an edge costs
     # at least its d) is above the cheapest raw path found: it could not be chosen over that path.
@@ -140,7 +147,7 @@ class PlannerParams:
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
                      "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
                      "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance",
-                     "joint_travel_weight"]:
+                     "joint_travel_weight", "joint_shortcut_iterations", "joint_shortcut_tolerance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -28,7 +28,7 @@ from bite_transfer_planner.costs.model import CostModel, Weights
 from bite_transfer_planner.goals.fixed import fixed_distribution
 from bite_transfer_planner.goals.representatives import Goal, find_goals
 from bite_transfer_planner.scene import Scene
-from bite_transfer_planner.search.smoothing import edge_costs, shortcut
+from bite_transfer_planner.search.smoothing import edge_costs, joint_shortcut, shortcut
 from bite_transfer_planner.search.timing import timing
 from bite_transfer_planner.search.tree import HBiRRT
 
@@ -201,6 +201,11 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
                                             params.rrt_step, rrt.raw_costs[raw.goal_index])
+            if params.joint_shortcut_iterations:
+                poses, joints, costs = joint_shortcut(scene, rrt.check, cost, rrt.comfort, poses, joints, costs,
+                                                      params.joint_shortcut_iterations,
+                                                      np.random.default_rng((seed, raw.goal_index, 1)),
+                                                      params.joint_shortcut_tolerance)
             plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
                                  raw.goal_index, poses, joints, costs)
         plans.sort(key=lambda p: p.total_cost)

@@ -103,6 +103,10 @@ planner:
     rrt_goal_bound: true
     # a calmer arm (0 = the paper): the weighted methods' edge cost adds this times the edge's joint travel sum |dq| [1/rad]; in [0, 100]
     joint_travel_weight: 0.0
+    # a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path by the straight joint-space motion (the whole path first); in [0, 100000]
+    joint_shortcut_iterations: 0
+    # the joint-space shortcuts keep the path's cost g within (1 + this) times the shortcut path's; in [0, 10]
+    joint_shortcut_tolerance: 0.1
     # trajectory timing: fork_tip speed bound [m/s]; in (0, inf)
     max_linear_speed: 0.1
     # trajectory timing: fork_tip rotation speed bound [rad/s]; in (0, inf)

@@ -183,3 +183,27 @@ def test_bad_requests_get_named_statuses(planner):
     assert r.status in (Status.TIMEOUT, Status.SUCCESS)
     # after all of these, a valid request still succeeds
     assert planner.plan(Scene.build("carrot", "vertical"), "ce").status is Status.SUCCESS
+
+
+def test_the_joint_shortcut_calms_the_arm_and_keeps_the_goal_and_validity(planner):
+    # joint_shortcut_iterations (off by default): stretches of the smoothed paths become straight joint-space
+    # motions when valid and at most (1 + tolerance) times as costly; the goal (pose, joints) is the same
+    travel = {}
+    for n in (0, 20):
+        scene = Scene.build("carrot", "horizontal", params=PlannerParams(joint_shortcut_iterations=n))
+        r = planner.plan(scene, "ce", seed=3)
+        assert r.status is Status.SUCCESS, r.message
+        ok, why = verify_plan(scene, r.plan)
+        assert ok, why
+        travel[n] = (float(np.abs(np.diff(r.plan.joints, axis=0)).sum()), r)
+        scene.close()
+    plain, calm = travel[0][1].plan, travel[20][1].plan
+    print(f"joint travel {travel[0][0]:.2f} -> {travel[20][0]:.2f} rad")
+    assert travel[20][0] < travel[0][0] - 0.05
+    if calm.goal_index == plain.goal_index:  # (the same goal chosen: its pose, joints and goal costs)
+        np.testing.assert_allclose(calm.food_poses[-1], plain.food_poses[-1], atol=1e-9)
+        np.testing.assert_allclose(calm.joints[-1], plain.joints[-1], atol=1e-9)
+        assert (calm.comfort_cost, calm.efficiency_cost) == (plain.comfort_cost, plain.efficiency_cost)
+        assert calm.path_cost <= 1.1 * plain.path_cost + 1e-9
+    with pytest.raises(ValueError, match="joint_shortcut_tolerance"):
+        PlannerParams(joint_shortcut_tolerance=-0.1)
