@@ -42,10 +42,15 @@ nodes:
     package: bite_transfer_control
     executable: fake_hardware
     parameter_files: ["$(find-pkg-share bite_transfer_control)/config/fake_hardware.yaml"]
+    # command_timeout 0.2 s, as the graph's other stream timeouts (watchdog, follower): at fake_hardware.yaml's
+    # 0.1 s, a fresh clone's `make demo` stalled in bite 2 (the arm not obeying: /cmd_twist dropped 103-189 ms old,
+    # F/T -> compensator -> admittance -> fake_hardware on two loaded cores); at 0.2 s three demos of three went
+    # past that (one ended MOUTH_LOST on a 23 mm jump of the mouth estimate; two ate the carrot in 5 bites)
     # the camera at 320x240 (the D435 model's intrinsics halved) and 5 Hz on two cores (640x480 is 4x the render, the transport and the
     # tracker's and the fit's work: frames then reached the tracker 1-1.5 s late while the planner ran)
     parameters: {camera_rate: 5.0, camera_width: 320, camera_height: 240, camera_fx: 307.5, camera_fy: 307.5,
-                 camera_cx: 159.5, camera_cy: 119.5, camera_priority: 44, head_motion_amplitude: [0.0, 0.01, 0.005], head_motion_period: 20.0}
+                 camera_cx: 159.5, camera_cy: 119.5, camera_priority: 44, head_motion_amplitude: [0.0, 0.01, 0.005], head_motion_period: 20.0,
+                 command_timeout: 0.2}
     realtime: 45
 
   - name: ft_compensator

@@ -41,7 +41,8 @@ def test_the_shipped_graph_parses_with_its_types():
     hw = spec.node("fake_hardware")
     assert hw.parameters == {"camera_rate": 5.0, "camera_width": 320, "camera_height": 240, "camera_fx": 307.5,
                              "camera_fy": 307.5, "camera_cx": 159.5, "camera_cy": 119.5, "camera_priority": 44,
-                             "head_motion_amplitude": [0.0, 0.01, 0.005], "head_motion_period": 20.0}
+                             "head_motion_amplitude": [0.0, 0.01, 0.005], "head_motion_period": 20.0,
+                             "command_timeout": 0.2}
     assert type(hw.parameters["camera_rate"]) is float
     assert {n.name: n.realtime for n in spec.nodes if n.realtime} == {
         "fake_hardware": 45, "ft_compensator": 35, "admittance_controller": 35, "watchdog": 40,
@@ -71,10 +72,11 @@ def test_the_installed_graph_resolves_every_node():
         argv = n.argv()
         assert argv[:4] == [n.path, "--ros-args", "--params-file", n.parameter_paths[0]]
         assert argv[-2:] == ["-r", f"__node:={n.name}"]
-    assert spec.node("fake_hardware").argv()[4:24] == [
+    assert spec.node("fake_hardware").argv()[4:26] == [
         "-p", "camera_rate:=5.0", "-p", "camera_width:=320", "-p", "camera_height:=240", "-p", "camera_fx:=307.5",
         "-p", "camera_fy:=307.5", "-p", "camera_cx:=159.5", "-p", "camera_cy:=119.5", "-p", "camera_priority:=44",
-        "-p", "head_motion_amplitude:=[0.0, 0.01, 0.005]", "-p", "head_motion_period:=20.0"]
+        "-p", "head_motion_amplitude:=[0.0, 0.01, 0.005]", "-p", "head_motion_period:=20.0",
+        "-p", "command_timeout:=0.2"]
 
 
 # --- argv -----------------------------------------------------------------------------------------
