@@ -568,6 +568,7 @@ def test_each_fault_produces_its_fault_and_clearing_restores(sim, fault):
     assert normal
     m_before = sim.mark(topic)  # the one-shot spike may be over by the time set() returns
     assert sim.set(**{name: on})[0].successful
+    t_on = time.time()  # (the fault is in force from here on: the physics applied it before set() returned)
     try:
         m = m_before if fault == "ft_spike" else sim.mark(topic)
         time.sleep(0.6)
@@ -584,6 +585,9 @@ def test_each_fault_produces_its_fault_and_clearing_restores(sim, fault):
         assert len(faulty) <= 2  # at most what was in flight
         assert len(restored) >= (150 if fault == "ft_stop" else 3)  # of 300 and 6 in 0.6 s
     elif fault == "ft_freeze":
+        # (readings published before the freeze can still arrive after the mark on a loaded host: a fresh clone
+        # saw 0.055 N of change in one; their stamps are before the fault was set, the frozen ones' after it)
+        msgs = [msg for msg in msgs if to_seconds(msg.header.stamp) >= t_on]
         f = _ft_values(msgs)
         assert len(msgs) > 120 and np.ptp(f, axis=0).max() == 0.0
         assert len({to_seconds(m.header.stamp) for m in msgs}) == len(msgs)  # stamps go on
