@@ -177,16 +177,13 @@ class WebApp(Node):
     def on_command(self, cmd: Command) -> tuple[bool, str]:
         try:
             if cmd.type == "stop":
-                return self._stop()
+                return self.finish_stop(self.send_stop())
             if cmd.type == "reset":
                 return self._call(self._reset, "/watchdog/reset", 3.0)
             return self._start(cmd)
         except Exception as exc:  # a command must never take the node down
             self.get_logger().error(f"{cmd.type} failed: {exc!r}")
             return False, f"{cmd.type}: internal error: {exc}"
-
-    def _stop(self) -> tuple[bool, str]:
-        return self.finish_stop(self.send_stop())
 
     def send_stop(self) -> tuple:
         """The e-stop request and the feed's cancel, sent at once on the caller's thread (the server

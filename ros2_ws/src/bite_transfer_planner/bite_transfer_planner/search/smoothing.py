@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from bite_transfer_core.metric import pose_distance
 from bite_transfer_core.transforms import interpolate_poses
 
 from bite_transfer_planner.costs.comfort import ComfortCache
@@ -64,18 +63,18 @@ def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iter
     return np.array(poses), np.array(joints), np.array(costs)
 
 
-def joint_line(scene, q_a: np.ndarray, q_b: np.ndarray, step: float, joint_step: float, rotation_weight: float):
+def joint_line(scene, q_a: np.ndarray, q_b: np.ndarray, step: float, joint_step: float, distance):
     """The straight joint-space motion q_a -> q_b as waypoints: joints (n + 1, 7) and food poses
     (n + 1, 4, 4) (forward kinematics), n so that no joint moves more than ``joint_step`` [rad] and no
-    pose more than ``step`` [pose metric] between two waypoints (the second by a first pass at the
-    joint step, refined once)."""
+    pose more than ``step`` (by ``distance(t_a, t_b)``, the cost model's pose metric) between two
+    waypoints (the second by a first pass at the joint step, refined once)."""
     q_a, q_b = np.asarray(q_a, float), np.asarray(q_b, float)
     n = max(1, int(math.ceil(np.max(np.abs(q_b - q_a)) / joint_step)))
     for _ in range(2):
         s = np.linspace(0.0, 1.0, n + 1)
         qs = q_a + s[:, None] * (q_b - q_a)
         poses = np.array([scene.food_pose_at(q) for q in qs])
-        longest = max(float(pose_distance(poses[k], poses[k + 1], rotation_weight)) for k in range(n))
+        longest = max(distance(poses[k], poses[k + 1]) for k in range(n))
         if longest <= step:
             break
         n = int(math.ceil(n * longest / step))
@@ -90,9 +89,9 @@ def joint_shortcut(scene, check: MotionChecker, cost: CostModel, comfort, poses,
     the joints, the joint step), its joint travel sum |dq| is lower, and the whole path's cost under
     the method's g stays at most (1 + ``tolerance``) times what it was on entry.  The stretch's ends
     keep their poses and joints (the goal among them), so the plan's goal comfort and efficiency
-    never change.  The whole path is tried
-    first (on the evaluate trials it never passed: the hand sweeps behind the face plane part way),
-    then ``iterations`` random stretches.  Returns (poses, joints, edge costs)."""
+    never change.  The whole path is tried first (on the evaluate trials it never passed: the hand
+    sweeps behind the face plane part way), then ``iterations`` random stretches.  Returns (poses,
+    joints, edge costs)."""
     poses, joints, costs = list(poses), list(joints), list(costs)
     p = scene.params
     budget = (1.0 + tolerance) * float(sum(costs))
@@ -110,7 +109,7 @@ def joint_shortcut(scene, check: MotionChecker, cost: CostModel, comfort, poses,
         if direct >= travel - 1e-3:
             continue  # already about straight in joint space
         qs, ts = joint_line(scene, joints[i], joints[j], p.rrt_step, min(p.max_joint_step, p.link_check_step * 2),
-                            p.rotation_weight)
+                            cost.distance)
         ts[0], ts[-1] = poses[i], poses[j]  # (the same poses within the IK's tolerance)
         if not all(check.edge(ts[k], qs[k], ts[k + 1], qs[k + 1])[0] for k in range(len(ts) - 1)):
             continue
