@@ -110,6 +110,22 @@ def test_mouth_goals_reachable(robot, tilt, yaw, roll):
     assert rotation_angle(t_q[:3, :3], t[:3, :3]) < 1e-2
 
 
+def test_pull_toward_moves_along_the_self_motion_and_keeps_the_fork(robot):
+    # a mouth goal solved from a far seed, then pulled toward home: the fork stays, the joints come closer
+    t = mouth_goal(20, -20, 90)
+    res = robot.ik(t, robot._restart_bank[5])
+    assert res.success, res
+    pulled = robot.pull_toward(t, res, robot.home, iterations=30)
+    before, after = np.abs(res.q - robot.home).sum(), np.abs(pulled.q - robot.home).sum()
+    print(f"|q - home|_1: {before:.3f} -> {after:.3f} rad")
+    assert pulled.success and after < before - 0.05
+    pe, re = robot.pose_error(pulled.q, t)
+    assert pe < 1e-3 and re < 1e-2
+    assert np.all(pulled.q >= robot.lower) and np.all(pulled.q <= robot.upper)
+    unreached = IKResult(res.q, False, 0.1, 0.1)
+    assert robot.pull_toward(t, unreached, robot.home) is unreached
+
+
 def test_unreachable_poses_fail(robot):
     far = mouth_goal()
     far[:3, 3] = (2.0, 0.0, 0.5)

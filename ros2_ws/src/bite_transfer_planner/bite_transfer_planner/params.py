@@ -106,6 +106,15 @@ class PlannerParams:
     # [1/rad] our departure for a calmer arm (0 = the paper): the weighted methods' edge cost g adds
     # this times the joint travel sum |dq| of the edge (costs.model.CostModel.edge)
     joint_travel_weight: float = 0.0
+    # [rad] our departure for a calmer arm (0 = off, the paper): no joint may sweep a range (max - min
+    # over the path) wider than this.  Goals whose joints are farther than this from the start's are
+    # not searched, a goal tree's connection that would break it is refused, and smoothing keeps it.
+    joint_range_limit: float = 0.0
+    # [iterations] our departure for a calmer arm (0 = off, the paper: the goal's first IK solution):
+    # each goal's IK solution is moved along the arm's self-motion toward the start joints, the fork
+    # where it was (PandaFork.pull_toward); the exact check runs on the pulled joints (on the first
+    # solution if those fail it)
+    goal_ik_pull: int = 0
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
     # Our departure for a calmer arm (0 = off, the paper): after the shortcut, this many attempts to
     # replace a stretch of a smoothed path by the straight joint-space motion (the whole path first),
@@ -147,7 +156,8 @@ class PlannerParams:
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
                      "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
                      "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance",
-                     "joint_travel_weight", "joint_shortcut_iterations", "joint_shortcut_tolerance"]:
+                     "joint_travel_weight", "joint_range_limit", "goal_ik_pull", "joint_shortcut_iterations",
+                     "joint_shortcut_tolerance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -200,7 +200,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             # same whatever else the search reached
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
-                                            params.rrt_step, rrt.raw_costs[raw.goal_index])
+                                            params.rrt_step, rrt.raw_costs[raw.goal_index], params.joint_range_limit)
             if params.joint_shortcut_iterations:
                 poses, joints, costs = joint_shortcut(scene, rrt.check, cost, rrt.comfort, poses, joints, costs,
                                                       params.joint_shortcut_iterations,
@@ -217,17 +217,20 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "first_solution_search": None if rrt.first_connection is None else rrt.first_connection - t_plan,
                  "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
                  "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
-                 "bounded": sorted(rrt.bounded),
+                 "bounded": sorted(rrt.bounded), "too_far": sorted(rrt.too_far), "range_refused": rrt.range_refused,
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}
+        far = (f"; {len(rrt.too_far)} need a joint to turn more than joint_range_limit "
+               f"{params.joint_range_limit:.2f} rad (not searched)") if rrt.too_far else ""
         if not plans:
             status = Status.TIMEOUT if rrt.timed_out else Status.PLANNING_FAILED
             why = "time budget" if rrt.timed_out else "iteration budget"
-            return PlanResult(status, f"h-BiRRT reached none of {len(goalset.goals)} goals within the {why}",
+            return PlanResult(status, f"h-BiRRT reached none of {len(goalset.goals)} goals within the {why}{far}",
                               timings=timings, goalset=goalset, stats=stats)
         msg = f"reached {len(plans)} of {len(goalset.goals)} goals"
         if rrt.bounded:
             msg += f" ({len(rrt.bounded)} could not beat the plan: not searched further)"
+        msg += far
         return PlanResult(Status.SUCCESS, msg, plans[0], plans[1:], timings, goalset, stats)
     finally:
         if own:

@@ -297,6 +297,12 @@ class Scene:
         if not res.success:
             return GoalCheck(False, res.q, f"unreachable (IK error {res.pos_err * 1e3:.1f} mm, "
                                            f"{math.degrees(res.rot_err):.1f} deg)")
+        if self.params.goal_ik_pull and q_seed is not None:
+            pulled = self.robot.pull_toward(self.base_forktip(T_mouth_food), res, q_seed, self.params.goal_ik_pull)
+            if pulled is not res:
+                check = self.exact_state_check(T_mouth_food, pulled.q)
+                if check.ok:
+                    return check
         return self.exact_state_check(T_mouth_food, res.q)
 
     def exact_state_check(self, T_mouth_food: np.ndarray, q: np.ndarray) -> GoalCheck:

@@ -103,6 +103,10 @@ planner:
     rrt_goal_bound: true
     # a calmer arm (0 = the paper): the weighted methods' edge cost adds this times the edge's joint travel sum |dq| [1/rad]; in [0, 100]
     joint_travel_weight: 0.0
+    # a calmer arm (0 = off, the paper): no joint sweeps a range wider than this over the path (goals farther than this from the start joints are not searched) [rad]; in [0, 6.283185307]
+    joint_range_limit: 0.0
+    # a calmer arm (0 = off, the paper): steps that move each goal's IK solution along the arm's self-motion toward the start joints, the fork where it was; in [0, 1000]
+    goal_ik_pull: 0
     # a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path by the straight joint-space motion (the whole path first); in [0, 100000]
     joint_shortcut_iterations: 0
     # the joint-space shortcuts keep the path's cost g within (1 + this) times the shortcut path's; in [0, 10]

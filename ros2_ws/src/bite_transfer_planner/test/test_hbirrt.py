@@ -207,3 +207,40 @@ def test_the_joint_shortcut_calms_the_arm_and_keeps_the_goal_and_validity(planne
         assert calm.path_cost <= 1.1 * plain.path_cost + 1e-9
     with pytest.raises(ValueError, match="joint_shortcut_tolerance"):
         PlannerParams(joint_shortcut_tolerance=-0.1)
+
+
+def test_joint_range_limit_bounds_every_joints_sweep(planner):
+    # evaluate trial 8 (seed 0, a celery stick): its default ce plan turns joint 7 by 1.96 rad
+    from bite_transfer_planner.evaluation.trials import TABLE_II, build_trial_scene, make_trials
+
+    trial = make_trials(9, 0)[8]
+    ranges = {}
+    for limit in (0.0, 1.5):
+        scene = build_trial_scene(trial, PlannerParams(joint_range_limit=limit))
+        r = planner.plan(scene, "ce", Weights(*TABLE_II), seed=trial.seed)
+        assert r.status is Status.SUCCESS, r.message
+        ranges[limit] = [float(np.ptp(p.joints, axis=0).max()) for p in [r.plan] + r.alternatives]
+        if limit:
+            for p in [r.plan] + r.alternatives:
+                ok, why = verify_plan(scene, p)
+                assert ok, why
+            assert r.stats["too_far"] and "joint_range_limit" in r.message
+        scene.close()
+    print("largest joint range per plan:", ranges)
+    assert ranges[0.0][0] > 1.5
+    assert max(ranges[1.5]) <= 1.5 + 1e-9
+    with pytest.raises(ValueError, match="joint_range_limit"):
+        PlannerParams(joint_range_limit=-1.0)
+
+
+def test_joint_bound_is_the_straight_line_joint_term():
+    # with joint_travel_weight the search's goal bound and heuristic add weight * |q_G - q|_1: no path
+    # between two configurations has less joint travel
+    q_a, q_b = np.zeros(7), np.array([0.1, -0.2, 0.0, 0.0, 0.05, 0.0, 0.3])
+    assert CostModel.for_method("ce", PlannerParams()).joint_bound(q_a, q_b) == 0.0
+    ce = CostModel.for_method("ce", PlannerParams(joint_travel_weight=0.5))
+    assert ce.joint_bound(q_a, q_b) == pytest.approx(0.5 * 0.65)
+    np.testing.assert_allclose(ce.joint_bound(np.stack([q_a, q_b]), q_b), [0.5 * 0.65, 0.0])
+    path = np.linspace(q_a, q_b, 5) + np.array([0, 0.05, 0, 0, 0, 0, 0]) * np.sin(np.linspace(0, np.pi, 5))[:, None]
+    travel_cost = sum(ce.edge(None, np.eye(4), path[i], np.eye(4), path[i + 1]) for i in range(4))
+    assert travel_cost >= ce.joint_bound(q_a, q_b) - 1e-12

@@ -298,6 +298,28 @@ class PandaFork:
         return best
         return best
 
+    def pull_toward(self, t_base_forktip, res: IKResult, q_ref, iterations: int = 20,
+                    gain: float = 0.5) -> IKResult:
+        """An IK solution moved along the arm's self-motion toward ``q_ref`` (7,): the fork tip stays
+        at T_base_forktip while |q - q_ref|_1 shrinks (gradient projection: each step is
+        ``gain * (q_ref - q)`` projected on the Jacobian's null space, then a local IK re-solve).
+        Stops when a step gains under 1 mrad or a re-solve fails; never returns a solution farther
+        from q_ref than ``res``.  An unsuccessful ``res`` comes back unchanged."""
+        if not res.success:
+            return res
+        q_ref = self._check_q(q_ref)
+        best = res
+        for _ in range(iterations):
+            jac = self.jacobian(best.q)
+            step = gain * (q_ref - best.q)
+            step -= np.linalg.pinv(jac) @ (jac @ step)
+            trial = self.ik(t_base_forktip, np.clip(best.q + step, self.lower, self.upper), max_iters=6,
+                            n_restarts=-1, n_null=0)
+            if not trial.success or np.abs(trial.q - q_ref).sum() > np.abs(best.q - q_ref).sum() - 1e-3:
+                break
+            best = trial
+        return best
+
     def _polish(self, res: IKResult, pos, quat, t_target, n: int = 2) -> IKResult:
         """A few plain DLS steps from an accepted solution; keeps the best within the limits."""
         for _ in range(n):

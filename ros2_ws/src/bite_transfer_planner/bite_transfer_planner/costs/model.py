@@ -85,6 +85,13 @@ class CostModel:
         """beta_C J_C(p_G) + beta_E J_E(p_G) of a goal (Eqs. 11, 13, 15)."""
         return self.beta_c * goal.comfort + self.beta_e * goal.efficiency
 
+    def joint_bound(self, q_a, q_b):
+        """joint_weight * |q_b - q_a|_1: the least joint term of any path between the two
+        configurations (q_a may be (N, 7): one bound per row); 0 without ``joint_weight``."""
+        if self.joint_weight <= 0:
+            return 0.0
+        return self.joint_weight * np.abs(np.asarray(q_b, float) - np.asarray(q_a, float)).sum(axis=-1)
+
     def distance(self, t_a, t_b) -> float:
         return float(pose_distance(t_a, t_b, self.rotation_weight))
 

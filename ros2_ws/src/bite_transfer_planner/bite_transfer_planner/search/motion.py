@@ -12,6 +12,12 @@ from bite_transfer_core.transforms import interpolate_poses
 from bite_transfer_planner.scene import Scene
 
 
+def range_ok(joints, limit: float) -> bool:
+    """True when no joint's range (max - min) over ``joints`` (L, 7) exceeds ``limit`` [rad]; 0: no limit."""
+    q = np.asarray(joints, float)
+    return not limit or float((q.max(axis=0) - q.min(axis=0)).max()) <= limit
+
+
 class MotionChecker:
     """Edge validity: projection check of the rigid food+fork+hand along the edge, IK
     continuity, and the other links in front of the face plane (C1)."""

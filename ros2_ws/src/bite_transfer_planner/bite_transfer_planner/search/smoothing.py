@@ -9,7 +9,7 @@ from bite_transfer_core.transforms import interpolate_poses
 
 from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.model import CostModel
-from bite_transfer_planner.search.motion import MotionChecker
+from bite_transfer_planner.search.motion import MotionChecker, range_ok
 
 
 def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray, joints: np.ndarray,
@@ -23,11 +23,12 @@ def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray,
 
 
 def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iterations: int,
-             rng: np.random.Generator, step: float, costs: np.ndarray | None = None):
+             rng: np.random.Generator, step: float, costs: np.ndarray | None = None, joint_range_limit: float = 0.0):
     """Shortcut smoothing: replace a stretch i..j by a straight, re-checked sub-path when it is
     valid and not more expensive under the method's g. Never raises the cost, never breaks a
-    constraint (every new edge passes MotionChecker.edge). ``costs``: the path's edge costs when
-    known (computed if None). Returns (poses, joints, edge costs)."""
+    constraint (every new edge passes MotionChecker.edge; with ``joint_range_limit`` [rad] no joint's
+    range over the path grows past it). ``costs``: the path's edge costs when known (computed if
+    None). Returns (poses, joints, edge costs)."""
     poses, joints = list(poses), list(joints)
     costs = list(edge_costs(cost, comfort, np.array(poses), np.array(joints)) if costs is None else costs)
     for _ in range(iterations):
@@ -55,6 +56,8 @@ def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iter
             continue
         cand_t = [poses[i]] + new_t
         cand_q = [joints[i]] + new_q
+        if joint_range_limit and not range_ok(joints[:i] + cand_q + joints[j:], joint_range_limit):
+            continue
         cand_c = list(edge_costs(cost, comfort, np.array(cand_t), np.array(cand_q)))
         if sum(cand_c) <= sum(costs[i:j]):
             poses[i:j + 1] = cand_t

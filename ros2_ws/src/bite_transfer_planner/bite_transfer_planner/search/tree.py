@@ -41,7 +41,7 @@ from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.model import CostModel
 from bite_transfer_planner.goals.representatives import Goal
 from bite_transfer_planner.scene import Scene
-from bite_transfer_planner.search.motion import MotionChecker
+from bite_transfer_planner.search.motion import MotionChecker, range_ok
 from bite_transfer_planner.search.smoothing import edge_costs
 
 
@@ -107,7 +107,10 @@ class HBiRRT:
         self.start = Tree(t_start, q_start)
         self.goal_trees = [Tree(g.T_mouth_food, g.q) for g in goals]
         self.t_start = np.asarray(t_start, float)
-        self.goal_cost = np.array([cost.distance(t_start, g.T_mouth_food) + cost.goal_terms(g) for g in goals])
+        # each goal's lower bound on its path's total: d(p_0, p_G) + goal terms (+ the joint term's
+        # straight-line part with joint_travel_weight: sum |dq| >= |q_G - q_0|_1)
+        self.goal_cost = np.array([cost.distance(t_start, g.T_mouth_food) + cost.goal_terms(g)
+                                   + cost.joint_bound(q_start, g.q) for g in goals])
         self.connections: dict[int, tuple[int, int]] = {}
         self.abandoned: list[int] = []
         self.iterations = 0
@@ -116,6 +119,8 @@ class HBiRRT:
         self.raw_costs: dict[int, np.ndarray] = {}  # per connected goal: the method's cost of each path edge
         self.best_total = math.inf  # the cheapest raw path's total (edges + goal terms)
         self.bounded: list[int] = []  # goal trees dropped by the bound (rrt_goal_bound)
+        self.too_far: list[int] = []  # goals beyond joint_range_limit from the start joints (not searched)
+        self.range_refused = 0  # connections refused by joint_range_limit
         self._h: dict[tuple[int, int], np.ndarray] = {}  # _heuristic's values per (tree, goal)
         self._q_start = matrix_to_quat(self.t_start[:3, :3])
         self._q_goals = [matrix_to_quat(g.T_mouth_food[:3, :3]) for g in goals]
@@ -170,7 +175,8 @@ class HBiRRT:
             part = Tree.distances_of(tree.pos[done:tree.n], tree.quat[done:tree.n],
                                      self.goals[k].T_mouth_food if tree is self.start else self.t_start, w)
             if tree is self.start:
-                part = part + self.cost.goal_terms(self.goals[k])
+                part = part + self.cost.goal_terms(self.goals[k]) + self.cost.joint_bound(tree.q[done:tree.n],
+                                                                                          self.goals[k].q)
             h = part if h is None else np.concatenate([h, part])
             self._h[key] = h
         return h
@@ -226,6 +232,9 @@ class HBiRRT:
 
     def run(self) -> None:
         open_goals = list(range(len(self.goals)))
+        if self.params.joint_range_limit:
+            self.too_far = [k for k in open_goals if not self.range_ok(np.array([self.start.q[0], self.goals[k].q]))]
+            open_goals = [k for k in open_goals if k not in self.too_far]
         attempts = np.zeros(len(self.goals), dtype=int)
         while open_goals and self.iterations < self.params.rrt_max_iterations:
             if time.perf_counter() > self.deadline:
@@ -248,6 +257,10 @@ class HBiRRT:
             if b is None:
                 continue
             self.connections[k] = (a, b) if ta is self.start else (b, a)
+            if self.params.joint_range_limit and not self.range_ok(self.path(k)[1]):
+                del self.connections[k]  # a joint would sweep too wide: keep searching this goal
+                self.range_refused += 1
+                continue
             if self.first_connection is None:
                 self.first_connection = time.perf_counter()
             open_goals.remove(k)
@@ -257,6 +270,10 @@ class HBiRRT:
             if self.params.rrt_goal_bound:  # (the bound only tightens here: the goals' lower bounds are fixed)
                 self.bounded += [j for j in open_goals if self.goal_cost[j] > self.best_total]  # cannot beat it
                 open_goals = [j for j in open_goals if self.goal_cost[j] <= self.best_total]
+
+    def range_ok(self, joints: np.ndarray) -> bool:
+        """True when no joint's range over ``joints`` (L, 7) exceeds joint_range_limit (0: no limit)."""
+        return range_ok(joints, self.params.joint_range_limit)
 
     # --- paths ---------------------------------------------------------------------------
     def path(self, k: int) -> tuple[np.ndarray, np.ndarray]:
