@@ -127,13 +127,13 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
        "cheapest path found, which it could not beat (false: the paper's search of every goal tree)"),
     _p("joint_travel_weight", "a calmer arm (0 = the paper): the weighted methods' edge cost adds this times "
        "the edge's joint travel sum |dq|", "1/rad", range=Range(0.0, 100.0, "[]")),
-    _p("joint_range_limit", "a calmer arm (0 = off, the paper): no joint sweeps a range wider than this over the "
-       "path (goals farther than this from the start joints are not searched)", "rad",
+    _p("joint_range_limit", "a calmer arm (0 = off, the paper): in the weighted methods' plans no joint sweeps a range "
+       "wider than this over the path (goals farther than this from the start joints are not searched)", "rad",
        range=Range(0.0, 2 * math.pi, "[]")),
-    _p("goal_ik_pull", "a calmer arm (0 = off, the paper): steps that move each goal's IK solution along the arm's "
-       "self-motion toward the start joints, the fork where it was", range=Range(0, 1000)),
+    _p("goal_ik_pull", "a calmer arm (0 = off, the paper): steps that move each goal's IK solution (weighted "
+       "methods) along the arm's self-motion toward the start joints, the fork where it was", range=Range(0, 1000)),
     _p("joint_shortcut_iterations", "a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path "
-       "by the straight joint-space motion (the whole path first)", range=Range(0, 100_000)),
+       "(weighted methods) by the straight joint-space motion (the whole path first)", range=Range(0, 100_000)),
     _p("joint_shortcut_tolerance", "the joint-space shortcuts keep the path's cost g within (1 + this) times the "
        "shortcut path's", range=Range(0.0, 10.0, "[]")),
     _p("max_linear_speed", "trajectory timing: fork_tip speed bound", "m/s", range=POSITIVE),

@@ -52,8 +52,10 @@ class PlannerParams:
     # [rad] our departure (a calmer arm): the roll about the fork axis within this of the start's
     # (goals.sampling.GoalDistribution); pi = any roll, the paper's D_g.  Half a turn of roll shows
     # a food the same cross-section, and with a free roll the median ce plan turned the joints
-    # 5.4 rad (joint 7 up to 2.45 rad) for 0.2 m of fork travel.
-    roll_limit: float = math.pi / 2
+    # 5.4 rad (joint 7 up to 2.45 rad) for 0.2 m of fork travel.  1.2 rad (was pi/2) with
+    # joint_range_limit: at pi/2 half the goals needed a joint to turn more than 1.5 rad and were
+    # lost to the limit (500 evaluate trials: ce J_E 0.501 at pi/2, 0.485 at 1.2, 0.492 at 0.9).
+    roll_limit: float = 1.2
     offset_min: tuple = (-0.01, -0.01, -0.05)   # [m] food centre offset from mouth centre (mouth frame)
     offset_max: tuple = (0.01, 0.01, 0.01)      # [m]
     # C2 (Eq. 4), "near the mouth opening": at least this fraction of the food volume must be
@@ -103,25 +105,29 @@ class PlannerParams:
     rrt_goal_attempts: int = 40    # iterations spent on one goal tree before it counts as unreachable
     link_check_step: float = 0.1    # [rad] joint interpolation step of the link (C1) check
     shortcut_iterations: int = 12   # shortcut smoothing attempts per path
-    # [1/rad] our departure for a calmer arm (0 = the paper): the weighted methods' edge cost g adds
-    # this times the joint travel sum |dq| of the edge (costs.model.CostModel.edge)
-    joint_travel_weight: float = 0.0
-    # [rad] our departure for a calmer arm (0 = off, the paper): no joint may sweep a range (max - min
-    # over the path) wider than this.  Goals whose joints are farther than this from the start's are
-    # not searched, a goal tree's connection that would break it is refused, and smoothing keeps it.
-    joint_range_limit: float = 0.0
-    # [iterations] our departure for a calmer arm (0 = off, the paper: the goal's first IK solution):
-    # each goal's IK solution is moved along the arm's self-motion toward the start joints, the fork
-    # where it was (PandaFork.pull_toward); the exact check runs on the pulled joints (on the first
-    # solution if those fail it)
-    goal_ik_pull: int = 0
+    # A calmer arm (issue 14 item 3): four departures, on by default for the weighted methods (ce,
+    # comfort, efficiency; the baselines distance and fixed plan as in the paper).  On 500 evaluate
+    # trials they took the ce median joint travel from 5.54 to 2.99 rad and its largest single-joint
+    # range from 2.46 to 1.50 rad at most, for goal J_C 0.075 -> 0.081 and J_E 0.470 -> 0.485
+    # (docs/results/README.md).  All four at 0 are the paper's planner.
+    # [1/rad] the edge cost g adds this times the joint travel sum |dq| of the edge
+    # (costs.model.CostModel.edge); the search's goal bound and heuristic add it times |q_G - q|_1
+    joint_travel_weight: float = 0.02
+    # [rad] no joint sweeps a range (max - min over the path) wider than this.  Goals whose joints are
+    # farther than this from the start's are not searched, a goal tree's connection that would break
+    # it is refused, and the shortcut keeps it.  0: no limit.
+    joint_range_limit: float = 1.5
+    # [iterations] each goal's IK solution is moved along the arm's self-motion toward the start
+    # joints, the fork where it was (PandaFork.pull_toward); the exact check runs on the pulled joints
+    # (on the first solution if those fail it).  0: the goal's first IK solution.
+    goal_ik_pull: int = 20
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
-    # Our departure for a calmer arm (0 = off, the paper): after the shortcut, this many attempts to
+    # The calmer arm's fourth (0 = off, the paper): after the shortcut, this many attempts to
     # replace a stretch of a smoothed path by the straight joint-space motion (the whole path first),
     # kept when valid and with less joint travel while the path's cost g stays within (1 +
     # joint_shortcut_tolerance) of the shortcut path's (search/smoothing.joint_shortcut; the goal and its
     # costs never change)
-    joint_shortcut_iterations: int = 0
+    joint_shortcut_iterations: int = 20
     joint_shortcut_tolerance: float = 0.1
     # Our departure (speed; False = the paper's search, every goal tree grown until connected or
     # abandoned): drop an open goal tree once its lower bound d(p_0, p_G) + goal terms (an edge costs

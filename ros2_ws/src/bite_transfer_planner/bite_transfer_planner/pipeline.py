@@ -179,7 +179,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
 
             check = make_learned_check(scene, params.learned_threshold)
         goalset = find_goals(scene, seed, comfort, q_seed=q0, distribution=distribution,
-                             prefer_efficient=params.efficient_representatives and cost.beta_e > 0, check=check)
+                             prefer_efficient=params.efficient_representatives and cost.beta_e > 0, check=check,
+                             pull=cost.weighted)
         timings = {"sampling": goalset.timings["sampling"], "clustering": goalset.timings["clustering"],
                    "checking": goalset.timings["checking"] + goalset.timings["costs"]}
         if not goalset.goals:
@@ -200,8 +201,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             # same whatever else the search reached
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
-                                            params.rrt_step, rrt.raw_costs[raw.goal_index], params.joint_range_limit)
-            if params.joint_shortcut_iterations:
+                                            params.rrt_step, rrt.raw_costs[raw.goal_index], cost.range_limit)
+            if params.joint_shortcut_iterations and cost.weighted:
                 poses, joints, costs = joint_shortcut(scene, rrt.check, cost, rrt.comfort, poses, joints, costs,
                                                       params.joint_shortcut_iterations,
                                                       np.random.default_rng((seed, raw.goal_index, 1)),
@@ -221,7 +222,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}
         far = (f"; {len(rrt.too_far)} need a joint to turn more than joint_range_limit "
-               f"{params.joint_range_limit:.2f} rad (not searched)") if rrt.too_far else ""
+               f"{cost.range_limit:.2f} rad (not searched)") if rrt.too_far else ""
         if not plans:
             status = Status.TIMEOUT if rrt.timed_out else Status.PLANNING_FAILED
             why = "time budget" if rrt.timed_out else "iteration budget"

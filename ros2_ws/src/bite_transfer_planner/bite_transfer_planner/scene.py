@@ -290,14 +290,18 @@ class Scene:
                                 for k, m in self.robot.link_meshes().items()}
         return self._link_cache
 
-    def exact_goal_check(self, T_mouth_food: np.ndarray, q_seed: np.ndarray | None = None) -> GoalCheck:
+    def exact_goal_check(self, T_mouth_food: np.ndarray, q_seed: np.ndarray | None = None,
+                         pull: bool = False) -> GoalCheck:
         """The exact constraint check of a goal (Appendix A): IK reachability, then C0 (food)
-        and C1 (fork, hand, every link at the IK solution) against the mouth with python-fcl."""
+        and C1 (fork, hand, every link at the IK solution) against the mouth with python-fcl.
+        ``pull`` (with ``params.goal_ik_pull`` and a seed): the IK solution is first moved along
+        the arm's self-motion toward the seed, the exact check then runs on the pulled joints (on
+        the first solution if those fail)."""
         res = self.ik(T_mouth_food, q_seed)
         if not res.success:
             return GoalCheck(False, res.q, f"unreachable (IK error {res.pos_err * 1e3:.1f} mm, "
                                            f"{math.degrees(res.rot_err):.1f} deg)")
-        if self.params.goal_ik_pull and q_seed is not None:
+        if pull and self.params.goal_ik_pull and q_seed is not None:
             pulled = self.robot.pull_toward(self.base_forktip(T_mouth_food), res, q_seed, self.params.goal_ik_pull)
             if pulled is not res:
                 check = self.exact_state_check(T_mouth_food, pulled.q)

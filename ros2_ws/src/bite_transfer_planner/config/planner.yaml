@@ -42,7 +42,7 @@ planner:
     # D_g: fork axis within this cone about the into-mouth axis; past pi/2 the fork would point back at the robot (Section III-B) [rad]; in (0, 1.570796327]
     cap_half_angle: 1.3089969389957472
     # D_g: the roll about the fork axis within this of the start fork's (a calmer arm; pi: any roll, the paper's D_g) [rad]; in (0, 3.141592654]
-    roll_limit: 1.5707963267948966
+    roll_limit: 1.2
     # D_g: lower corner of the food-centre offset box in the mouth frame, x y z [m]; 3 values; offset_min <= offset_max
     offset_min: [-0.01, -0.01, -0.05]
     # D_g: upper corner of the food-centre offset box in the mouth frame, x y z [m]; 3 values; offset_min <= offset_max
@@ -102,13 +102,13 @@ planner:
     # drop an open h-BiRRT goal tree once its lower bound (distance + goal terms) is above the cheapest path found, which it could not beat (false: the paper's search of every goal tree)
     rrt_goal_bound: true
     # a calmer arm (0 = the paper): the weighted methods' edge cost adds this times the edge's joint travel sum |dq| [1/rad]; in [0, 100]
-    joint_travel_weight: 0.0
-    # a calmer arm (0 = off, the paper): no joint sweeps a range wider than this over the path (goals farther than this from the start joints are not searched) [rad]; in [0, 6.283185307]
-    joint_range_limit: 0.0
-    # a calmer arm (0 = off, the paper): steps that move each goal's IK solution along the arm's self-motion toward the start joints, the fork where it was; in [0, 1000]
-    goal_ik_pull: 0
-    # a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path by the straight joint-space motion (the whole path first); in [0, 100000]
-    joint_shortcut_iterations: 0
+    joint_travel_weight: 0.02
+    # a calmer arm (0 = off, the paper): in the weighted methods' plans no joint sweeps a range wider than this over the path (goals farther than this from the start joints are not searched) [rad]; in [0, 6.283185307]
+    joint_range_limit: 1.5
+    # a calmer arm (0 = off, the paper): steps that move each goal's IK solution (weighted methods) along the arm's self-motion toward the start joints, the fork where it was; in [0, 1000]
+    goal_ik_pull: 20
+    # a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path (weighted methods) by the straight joint-space motion (the whole path first); in [0, 100000]
+    joint_shortcut_iterations: 20
     # the joint-space shortcuts keep the path's cost g within (1 + this) times the shortcut path's; in [0, 10]
     joint_shortcut_tolerance: 0.1
     # trajectory timing: fork_tip speed bound [m/s]; in (0, inf)

@@ -12,6 +12,10 @@ from bite_transfer_planner.scene import PRESETS, Scene
 from bite_transfer_planner.search.verify import verify_plan
 
 
+# the calmer-arm defaults off (issue 14 item 3): the planner as it was before them
+CALM_OFF = {"joint_travel_weight": 0.0, "goal_ik_pull": 0, "joint_shortcut_iterations": 0, "roll_limit": np.pi / 2}
+
+
 @pytest.fixture(scope="module")
 def planner():
     with BitePlanner() as p:
@@ -115,7 +119,7 @@ def test_joint_travel_weight_adds_to_the_weighted_methods_edges():
     q_a, q_b = np.zeros(7), np.array([0.1, -0.2, 0.0, 0.0, 0.05, 0.0, 0.0])
     calm = PlannerParams(joint_travel_weight=0.5)
     for method in ("ce", "efficiency"):
-        plain = CostModel.for_method(method, PlannerParams()).edge(None, t_a, q_a, t_b, q_b)
+        plain = CostModel.for_method(method, PlannerParams(joint_travel_weight=0.0)).edge(None, t_a, q_a, t_b, q_b)
         weighted = CostModel.for_method(method, calm).edge(None, t_a, q_a, t_b, q_b)
         assert weighted - plain == pytest.approx(0.5 * 0.35)
     dist = CostModel.for_method("distance", calm)  # the baseline keeps Eq. 5
@@ -186,11 +190,12 @@ def test_bad_requests_get_named_statuses(planner):
 
 
 def test_the_joint_shortcut_calms_the_arm_and_keeps_the_goal_and_validity(planner):
-    # joint_shortcut_iterations (off by default): stretches of the smoothed paths become straight joint-space
-    # motions when valid and at most (1 + tolerance) times as costly; the goal (pose, joints) is the same
+    # joint_shortcut_iterations (20 by default, the other calmer-arm options off here): stretches of the
+    # smoothed paths become straight joint-space motions when valid and at most (1 + tolerance) times as
+    # costly; the goal (pose, joints) is the same
     travel = {}
     for n in (0, 20):
-        scene = Scene.build("carrot", "horizontal", params=PlannerParams(joint_shortcut_iterations=n))
+        scene = Scene.build("carrot", "horizontal", params=PlannerParams(**{**CALM_OFF, "joint_shortcut_iterations": n}))
         r = planner.plan(scene, "ce", seed=3)
         assert r.status is Status.SUCCESS, r.message
         ok, why = verify_plan(scene, r.plan)
@@ -216,7 +221,8 @@ def test_joint_range_limit_bounds_every_joints_sweep(planner):
     trial = make_trials(9, 0)[8]
     ranges = {}
     for limit in (0.0, 1.5):
-        scene = build_trial_scene(trial, PlannerParams(joint_range_limit=limit))
+        # the limit alone (the other calmer-arm options off, the roll as before them)
+        scene = build_trial_scene(trial, PlannerParams(joint_range_limit=limit, **CALM_OFF))
         r = planner.plan(scene, "ce", Weights(*TABLE_II), seed=trial.seed)
         assert r.status is Status.SUCCESS, r.message
         ranges[limit] = [float(np.ptp(p.joints, axis=0).max()) for p in [r.plan] + r.alternatives]
@@ -237,7 +243,11 @@ def test_joint_bound_is_the_straight_line_joint_term():
     # with joint_travel_weight the search's goal bound and heuristic add weight * |q_G - q|_1: no path
     # between two configurations has less joint travel
     q_a, q_b = np.zeros(7), np.array([0.1, -0.2, 0.0, 0.0, 0.05, 0.0, 0.3])
-    assert CostModel.for_method("ce", PlannerParams()).joint_bound(q_a, q_b) == 0.0
+    assert CostModel.for_method("ce", PlannerParams(joint_travel_weight=0.0)).joint_bound(q_a, q_b) == 0.0
+    for baseline in ("distance", "fixed"):  # the baselines plan as in the paper
+        model = CostModel.for_method("distance" if baseline == "fixed" else baseline, PlannerParams())
+        assert model.joint_bound(q_a, q_b) == 0.0 and model.range_limit == 0.0 and not model.weighted
+    assert CostModel.for_method("ce", PlannerParams()).range_limit == 1.5
     ce = CostModel.for_method("ce", PlannerParams(joint_travel_weight=0.5))
     assert ce.joint_bound(q_a, q_b) == pytest.approx(0.5 * 0.65)
     np.testing.assert_allclose(ce.joint_bound(np.stack([q_a, q_b]), q_b), [0.5 * 0.65, 0.0])

@@ -66,16 +66,26 @@ class CostModel:
     gamma_c: float
     rotation_weight: float
     joint_weight: float = 0.0   # [1/rad] params.joint_travel_weight for the weighted methods
+    range_limit: float = 0.0    # [rad] params.joint_range_limit for the weighted methods (0: none)
 
     @classmethod
     def for_method(cls, method: str, params, weights: Weights | None = None) -> CostModel:
         be, bc, gc = (weights or Weights()).resolve(params)
+        weighted = method in COMFORT_METHODS + EFFICIENCY_METHODS  # (the baselines keep the paper's search)
         return cls(method,
                    be if method in EFFICIENCY_METHODS else 0.0,
                    bc if method in COMFORT_METHODS else 0.0,
                    gc if method in COMFORT_METHODS else 0.0,
                    params.rotation_weight,
-                   params.joint_travel_weight if method in COMFORT_METHODS + EFFICIENCY_METHODS else 0.0)
+                   params.joint_travel_weight if weighted else 0.0,
+                   params.joint_range_limit if weighted else 0.0)
+
+    @property
+    def weighted(self) -> bool:
+        """A method with comfort or efficiency terms; the calmer-arm options (joint_travel_weight,
+        joint_range_limit, goal_ik_pull, joint_shortcut_iterations) apply to these only: the baselines
+        (distance, fixed) plan as in the paper."""
+        return self.method in COMFORT_METHODS + EFFICIENCY_METHODS
 
     @property
     def uses_edge_comfort(self) -> bool:

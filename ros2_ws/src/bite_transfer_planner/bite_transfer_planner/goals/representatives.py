@@ -122,7 +122,7 @@ def goal_distribution(scene: Scene, q_seed: np.ndarray | None = None) -> GoalDis
 
 def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
                q_seed: np.ndarray | None = None, distribution=None, prefer_efficient: bool = False,
-               check=None) -> GoalSet:
+               check=None, pull: bool = False) -> GoalSet:
     """Sample, cluster and check goals for ``scene`` (deterministic for a seed).
 
     ``comfort``: reuse an evaluator across calls (created and closed here if None);
@@ -132,6 +132,7 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
     the medoids themselves; ``check``: the sampler's batch check (default the scene's
     projection cascade, C0-C2). Another check (e.g. learned.LearnedCheck) may accept
     infeasible goals, so the representatives then get the scene's C0-C2 check first (App. A).
+    ``pull``: the goals' IK solutions are pulled toward ``q_seed`` (Scene.exact_goal_check).
     Returns a GoalSet whose ``reason`` says why there are no goals when there are none.
     """
     params = scene.params
@@ -154,13 +155,13 @@ def find_goals(scene: Scene, seed: int = 0, comfort: ComfortCache | None = None,
         orders = recheck_order(scene, samples.goals, clusters, prefer_efficient)
         reps, relabelled = recheck_representatives(scene, samples.goals, orders, params.learned_recheck)
         clusters.medoid_indices = reps
-        checks = [scene.exact_goal_check(samples.goals[i], q_seed) if ok else
+        checks = [scene.exact_goal_check(samples.goals[i], q_seed, pull) if ok else
                   GoalCheck(False, np.zeros(7), "sampler false positive (fails the projection/C2 check)")
                   for i, ok in zip(reps, relabelled)]
     else:
         if prefer_efficient:
             clusters.medoid_indices = cluster_representatives(scene, samples.goals, clusters)
-        checks = [scene.exact_goal_check(samples.goals[i], q_seed) for i in clusters.medoid_indices]
+        checks = [scene.exact_goal_check(samples.goals[i], q_seed, pull) for i in clusters.medoid_indices]
     t3 = time.perf_counter()
     timings["checking"] = t3 - t2
     passed = [(i, c) for i, c in zip(clusters.medoid_indices, checks) if c.ok]

@@ -232,7 +232,7 @@ class HBiRRT:
 
     def run(self) -> None:
         open_goals = list(range(len(self.goals)))
-        if self.params.joint_range_limit:
+        if self.cost.range_limit:
             self.too_far = [k for k in open_goals if not self.range_ok(np.array([self.start.q[0], self.goals[k].q]))]
             open_goals = [k for k in open_goals if k not in self.too_far]
         attempts = np.zeros(len(self.goals), dtype=int)
@@ -257,7 +257,7 @@ class HBiRRT:
             if b is None:
                 continue
             self.connections[k] = (a, b) if ta is self.start else (b, a)
-            if self.params.joint_range_limit and not self.range_ok(self.path(k)[1]):
+            if self.cost.range_limit and not self.range_ok(self.path(k)[1]):
                 del self.connections[k]  # a joint would sweep too wide: keep searching this goal
                 self.range_refused += 1
                 continue
@@ -272,8 +272,8 @@ class HBiRRT:
                 open_goals = [j for j in open_goals if self.goal_cost[j] <= self.best_total]
 
     def range_ok(self, joints: np.ndarray) -> bool:
-        """True when no joint's range over ``joints`` (L, 7) exceeds joint_range_limit (0: no limit)."""
-        return range_ok(joints, self.params.joint_range_limit)
+        """True when no joint's range over ``joints`` (L, 7) exceeds the method's joint_range_limit (0: none)."""
+        return range_ok(joints, self.cost.range_limit)
 
     # --- paths ---------------------------------------------------------------------------
     def path(self, k: int) -> tuple[np.ndarray, np.ndarray]:
