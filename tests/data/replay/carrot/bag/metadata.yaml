@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 5816518628
+    nanoseconds: 5410233923
   files:
   - duration:
-      nanoseconds: 5816518628
-    message_count: 3000
+      nanoseconds: 5410233923
+    message_count: 2982
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797455508568545705
-  message_count: 3000
+      nanoseconds_since_epoch: 1797551658681017581
+  message_count: 2982
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797455508568545705
+    nanoseconds_since_epoch: 1797551658681017581
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 29
+  - message_count: 27
     topic_metadata:
       name: /camera/color/image_raw
       offered_qos_profiles:
@@ -42,7 +42,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 29
+  - message_count: 28
     topic_metadata:
       name: /camera/depth/image_raw
       offered_qos_profiles:
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 29
+  - message_count: 28
     topic_metadata:
       name: /camera/camera_info
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 1721
+  - message_count: 1844
     topic_metadata:
       name: /ft_sensor/raw
       offered_qos_profiles:
@@ -111,7 +111,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/WrenchStamped
       type_description_hash: 
         RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-  - message_count: 581
+  - message_count: 515
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -134,7 +134,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 580
+  - message_count: 512
     topic_metadata:
       name: /ee_pose
       offered_qos_profiles:
@@ -180,7 +180,7 @@ rosbag2_bagfile_information:
       type: bite_transfer_msgs/msg/FoodGeometry
       type_description_hash: 
         RIHS01_902ad3610782f898231e773f9bb18e50af2726bc0560a9dc58df24e7c2d450e5
-  - message_count: 29
+  - message_count: 26
     topic_metadata:
       name: /mouth_state
       offered_qos_profiles:
