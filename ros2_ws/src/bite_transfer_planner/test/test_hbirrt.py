@@ -11,7 +11,6 @@ from bite_transfer_planner.pipeline import METHODS, BitePlanner, Status, Weights
 from bite_transfer_planner.scene import PRESETS, Scene
 from bite_transfer_planner.search.verify import verify_plan
 
-
 # the calmer-arm defaults off (issue 14 item 3): the planner as it was before them
 CALM_OFF = {"joint_travel_weight": 0.0, "goal_ik_pull": 0, "joint_shortcut_iterations": 0, "roll_limit": np.pi / 2}
 
@@ -195,7 +194,8 @@ def test_the_joint_shortcut_calms_the_arm_and_keeps_the_goal_and_validity(planne
     # costly; the goal (pose, joints) is the same
     travel = {}
     for n in (0, 20):
-        scene = Scene.build("carrot", "horizontal", params=PlannerParams(**{**CALM_OFF, "joint_shortcut_iterations": n}))
+        params = PlannerParams(**{**CALM_OFF, "joint_shortcut_iterations": n})
+        scene = Scene.build("carrot", "horizontal", params=params)
         r = planner.plan(scene, "ce", seed=3)
         assert r.status is Status.SUCCESS, r.message
         ok, why = verify_plan(scene, r.plan)
