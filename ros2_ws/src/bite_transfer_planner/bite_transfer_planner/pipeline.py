@@ -15,6 +15,7 @@ per thread or process.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -190,6 +191,15 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         rng = np.random.default_rng(seed)
         rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline)
         rrt.run()
+        relaxed = ""
+        if not rrt.connections and (rrt.too_far or rrt.range_refused) and not rrt.timed_out:
+            # no path within joint_range_limit from this start (an arm far from home, e.g. between
+            # bites): the limit is a preference, so the search runs again without it and says so
+            relaxed = (f"; no path within joint_range_limit {cost.range_limit:.2f} rad ({len(rrt.too_far)} goals "
+                       "beyond it): planned without the limit")
+            cost = dataclasses.replace(cost, range_limit=0.0)
+            rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline)
+            rrt.run()
         # Raw paths for every reached goal; the cheapest few are smoothed (smoothing never
         # raises a cost, so a smoothed path can only overtake raw ones), then all are ranked.
         # (edge costs as the search computed them when each goal tree connected)
@@ -219,6 +229,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
                  "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
                  "bounded": sorted(rrt.bounded), "too_far": sorted(rrt.too_far), "range_refused": rrt.range_refused,
+                 "range_relaxed": bool(relaxed),
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}
         far = (f"; {len(rrt.too_far)} need a joint to turn more than joint_range_limit "
@@ -226,12 +237,13 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         if not plans:
             status = Status.TIMEOUT if rrt.timed_out else Status.PLANNING_FAILED
             why = "time budget" if rrt.timed_out else "iteration budget"
-            return PlanResult(status, f"h-BiRRT reached none of {len(goalset.goals)} goals within the {why}{far}",
+            return PlanResult(status, f"h-BiRRT reached none of {len(goalset.goals)} goals within the "
+                                      f"{why}{far}{relaxed}",
                               timings=timings, goalset=goalset, stats=stats)
         msg = f"reached {len(plans)} of {len(goalset.goals)} goals"
         if rrt.bounded:
             msg += f" ({len(rrt.bounded)} could not beat the plan: not searched further)"
-        msg += far
+        msg += far + relaxed
         return PlanResult(Status.SUCCESS, msg, plans[0], plans[1:], timings, goalset, stats)
     finally:
         if own:

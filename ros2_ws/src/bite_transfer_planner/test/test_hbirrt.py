@@ -254,3 +254,20 @@ def test_joint_bound_is_the_straight_line_joint_term():
     path = np.linspace(q_a, q_b, 5) + np.array([0, 0.05, 0, 0, 0, 0, 0]) * np.sin(np.linspace(0, np.pi, 5))[:, None]
     travel_cost = sum(ce.edge(None, np.eye(4), path[i], np.eye(4), path[i + 1]) for i in range(4))
     assert travel_cost >= ce.joint_bound(q_a, q_b) - 1e-12
+
+
+def test_no_goal_within_the_joint_range_limit_plans_without_it(planner):
+    # a start from which no goal is within the limit (in a demo, the arm between bites; here a 0.3 rad
+    # limit from home): the limit, a preference, is dropped for this plan and the message says so
+    scene = Scene.build("carrot", "horizontal", params=PlannerParams(joint_range_limit=0.3))
+    r = planner.plan(scene, "ce", seed=0)
+    assert r.status is Status.SUCCESS, r.message
+    assert r.stats["range_relaxed"] and "planned without the limit" in r.message, r.message
+    ok, why = verify_plan(scene, r.plan)
+    assert ok, why
+    scene.close()
+    scene = Scene.build("carrot", "horizontal")  # at 1.5 rad the limit holds from home
+    r = planner.plan(scene, "ce", seed=0)
+    assert r.status is Status.SUCCESS and not r.stats["range_relaxed"], r.message
+    assert float(np.ptp(r.plan.joints, axis=0).max()) <= 1.5 + 1e-9
+    scene.close()
