@@ -156,6 +156,17 @@ def validate_request(scene: Scene, method: str, weights: Weights | None, timeout
     return cost, q0, budget
 
 
+def _widest_turn(scene: Scene, goals: list[Goal], which: list[int], q0: np.ndarray) -> str:
+    """', the nearest needs panda_jointN to turn X rad': among goals ``which``, the one whose largest
+    single-joint turn from q0 is the smallest, with that turn."""
+    if not which:
+        return ""
+    turns = np.abs(np.array([goals[k].q for k in which]) - q0)  # (n, 7)
+    k = int(np.argmin(turns.max(axis=1)))
+    j = int(np.argmax(turns[k]))
+    return f", the nearest needs {scene.robot.joint_names[j]} to turn {turns[k, j]:.2f} rad"
+
+
 def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeout: float | None = None,
               start_q: np.ndarray | None = None, comfort: ComfortCache | None = None) -> PlanResult:
     """The pipeline: goals (goals.py; fixed-orientation goals for ``fixed``), h-BiRRT to every
@@ -196,7 +207,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             # no path within joint_range_limit from this start (an arm far from home, e.g. between
             # bites): the limit is a preference, so the search runs again without it and says so
             relaxed = (f"; no path within joint_range_limit {cost.range_limit:.2f} rad ({len(rrt.too_far)} goals "
-                       "beyond it): planned without the limit")
+                       f"beyond it{_widest_turn(scene, goalset.goals, rrt.too_far, q0)}): planned without the limit")
             cost = dataclasses.replace(cost, range_limit=0.0)
             rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline)
             rrt.run()
