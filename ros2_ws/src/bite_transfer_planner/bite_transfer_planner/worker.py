@@ -235,7 +235,7 @@ class PlanningWorker:
         if result.status is Status.SUCCESS:
             self._log.info(f"{task.method}: SUCCESS in {total:.2f} s, J_C {result.plan.comfort_cost:.3f} "
                            f"J_E {result.plan.efficiency_cost:.3f} total {result.plan.total_cost:.3f}, "
-                           f"{len(result.alternatives)} alternatives{label}")
+                           f"{len(result.alternatives)} alternatives{label}: {result.message}")
         else:
             self._log.warning(f"{task.method}: {result.status.name} after {total:.2f} s: {result.message}{label}")
         with job.lock:
