@@ -48,9 +48,15 @@ class FakeArmParams:
     sensor_offset: float = 0.16  # [m] sensor origin behind the fork tips along fork_tip -z
     damping: float = 0.02  # damped least squares: lambda [m]
     max_joint_speed: float = 1.5  # [rad/s] largest joint speed
+    # [1/s] while the fork moves, the joints' self-motion (the Jacobian's null space: the fork does not
+    # move) is pulled toward the home posture at this rate, as a Cartesian impedance controller's
+    # null-space stiffness does on the real arm; 0: plain damped least squares, whose self-motion
+    # drifts from bite to bite (a demo's wrist ended 1.6-1.9 rad from every goal by the third bite)
+    posture_gain: float = 0.5
 
     def __post_init__(self):
-        for name in ("payload_mass", "force_noise", "torque_noise", "sensor_offset", "damping", "max_joint_speed"):
+        for name in ("payload_mass", "force_noise", "torque_noise", "sensor_offset", "damping", "max_joint_speed",
+                     "posture_gain"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
@@ -122,6 +128,11 @@ class FakeArm:
         for _ in range(LOCK_PASSES):
             j = np.where(locked, 0.0, 1.0) * jac   # the locked joints' columns out
             qd = j.T @ np.linalg.solve(j @ j.T + lam2 * np.eye(6), tw)
+            if p.posture_gain > 0 and np.any(tw != 0.0):
+                # while the fork moves, the self-motion toward home: (I - J^+ J) k (q_home - q) on the free
+                # joints (a zero twist, a stop among them, stands every joint still)
+                pull = np.where(locked, 0.0, p.posture_gain * (self.robot.home - self.q))
+                qd = qd + pull - np.linalg.pinv(j) @ (j @ pull)
             fastest = float(np.max(np.abs(qd))) if qd.size else 0.0
             if fastest > p.max_joint_speed:
                 qd *= p.max_joint_speed / fastest
