@@ -81,6 +81,19 @@ class MouthWall:
         return self.T_base_mouth[:3, 2] * self.stiffness * max(0.0, depth)
 
 
+def _row_space_part(j: np.ndarray, jjt: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """J^+ J v, the part of v (7,) that moves the fork (J (6, 7), jjt = J J^T): J^T (J J^T)^-1 J v at
+    full rank, a tenth of pinv's cost on the 1 kHz step; pinv where J J^T is singular or ill-conditioned
+    (an orthogonal projection never lengthens v, so a longer result means the solve went wrong)."""
+    try:
+        out = j.T @ np.linalg.solve(jjt, j @ v)
+        if np.all(np.isfinite(out)) and np.linalg.norm(out) <= np.linalg.norm(v) * (1.0 + 1e-6) + 1e-12:
+            return out
+    except np.linalg.LinAlgError:
+        pass
+    return np.linalg.pinv(j) @ (j @ v)
+
+
 class FakeArm:
     """Joint state, twist integration and F/T readings of the simulated Panda + fork + sensor."""
 
@@ -127,12 +140,13 @@ class FakeArm:
         locked = np.zeros(7, dtype=bool)
         for _ in range(LOCK_PASSES):
             j = np.where(locked, 0.0, 1.0) * jac   # the locked joints' columns out
-            qd = j.T @ np.linalg.solve(j @ j.T + lam2 * np.eye(6), tw)
+            jjt = j @ j.T
+            qd = j.T @ np.linalg.solve(jjt + lam2 * np.eye(6), tw)
             if p.posture_gain > 0 and np.any(tw != 0.0):
                 # while the fork moves, the self-motion toward home: (I - J^+ J) k (q_home - q) on the free
                 # joints (a zero twist, a stop among them, stands every joint still)
                 pull = np.where(locked, 0.0, p.posture_gain * (self.robot.home - self.q))
-                qd = qd + pull - np.linalg.pinv(j) @ (j @ pull)
+                qd = qd + pull - _row_space_part(j, jjt, pull)
             fastest = float(np.max(np.abs(qd))) if qd.size else 0.0
             if fastest > p.max_joint_speed:
                 qd *= p.max_joint_speed / fastest

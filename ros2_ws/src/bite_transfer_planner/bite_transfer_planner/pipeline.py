@@ -222,7 +222,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             # same whatever else the search reached
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
-                                            params.rrt_step, rrt.raw_costs[raw.goal_index], cost.range_limit)
+                                            params.rrt_step, rrt.raw_costs[raw.goal_index])
             if params.joint_shortcut_iterations and cost.weighted:
                 poses, joints, costs = joint_shortcut(scene, rrt.check, cost, rrt.comfort, poses, joints, costs,
                                                       params.joint_shortcut_iterations,

@@ -296,7 +296,6 @@ class PandaFork:
                 if it >= n_null and stall >= 3:
                     break
         return best
-        return best
 
     def pull_toward(self, t_base_forktip, res: IKResult, q_ref, iterations: int = 20,
                     gain: float = 0.5) -> IKResult:

@@ -23,6 +23,7 @@ from bite_transfer_core.metric import pose_distance
 
 COMFORT_METHODS = ("comfort", "ce")
 EFFICIENCY_METHODS = ("efficiency", "ce")
+WEIGHTED_METHODS = COMFORT_METHODS + EFFICIENCY_METHODS  # the calmer-arm options apply to these only
 WEIGHT_NAMES = ("beta_e", "beta_c", "gamma_c")
 
 
@@ -71,7 +72,7 @@ class CostModel:
     @classmethod
     def for_method(cls, method: str, params, weights: Weights | None = None) -> CostModel:
         be, bc, gc = (weights or Weights()).resolve(params)
-        weighted = method in COMFORT_METHODS + EFFICIENCY_METHODS  # (the baselines keep the paper's search)
+        weighted = method in WEIGHTED_METHODS  # (the baselines keep the paper's search)
         return cls(method,
                    be if method in EFFICIENCY_METHODS else 0.0,
                    bc if method in COMFORT_METHODS else 0.0,
@@ -85,7 +86,7 @@ class CostModel:
         """A method with comfort or efficiency terms; the calmer-arm options (joint_travel_weight,
         joint_range_limit, goal_ik_pull, joint_shortcut_iterations) apply to these only: the baselines
         (distance, fixed) plan as in the paper."""
-        return self.method in COMFORT_METHODS + EFFICIENCY_METHODS
+        return self.method in WEIGHTED_METHODS
 
     @property
     def uses_edge_comfort(self) -> bool:

@@ -23,11 +23,11 @@ def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray,
 
 
 def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iterations: int,
-             rng: np.random.Generator, step: float, costs: np.ndarray | None = None, joint_range_limit: float = 0.0):
+             rng: np.random.Generator, step: float, costs: np.ndarray | None = None):
     """Shortcut smoothing: replace a stretch i..j by a straight, re-checked sub-path when it is
     valid and not more expensive under the method's g. Never raises the cost, never breaks a
-    constraint (every new edge passes MotionChecker.edge; with ``joint_range_limit`` [rad] no joint's
-    range over the path grows past it). ``costs``: the path's edge costs when known (computed if
+    constraint (every new edge passes MotionChecker.edge; with the cost model's ``range_limit`` [rad]
+    no joint's range over the path grows past it). ``costs``: the path's edge costs when known (computed if
     None). Returns (poses, joints, edge costs)."""
     poses, joints = list(poses), list(joints)
     costs = list(edge_costs(cost, comfort, np.array(poses), np.array(joints)) if costs is None else costs)
@@ -56,7 +56,7 @@ def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iter
             continue
         cand_t = [poses[i]] + new_t
         cand_q = [joints[i]] + new_q
-        if joint_range_limit and not range_ok(joints[:i] + cand_q + joints[j:], joint_range_limit):
+        if cost.range_limit and not range_ok(joints[:i] + cand_q + joints[j:], cost.range_limit):
             continue
         cand_c = list(edge_costs(cost, comfort, np.array(cand_t), np.array(cand_q)))
         if sum(cand_c) <= sum(costs[i:j]):

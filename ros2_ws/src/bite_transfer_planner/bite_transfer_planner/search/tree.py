@@ -257,7 +257,8 @@ class HBiRRT:
             if b is None:
                 continue
             self.connections[k] = (a, b) if ta is self.start else (b, a)
-            if self.cost.range_limit and not self.range_ok(self.path(k)[1]):
+            poses, joints = self.path(k)
+            if not self.range_ok(joints):
                 del self.connections[k]  # a joint would sweep too wide: keep searching this goal
                 self.range_refused += 1
                 continue
@@ -265,7 +266,7 @@ class HBiRRT:
                 self.first_connection = time.perf_counter()
             open_goals.remove(k)
             # the joining edge and the goal tree's (costed by distance while searching) costed now
-            self.raw_costs[k] = edge_costs(self.cost, self.comfort, *self.path(k), self.path_costs(k))
+            self.raw_costs[k] = edge_costs(self.cost, self.comfort, poses, joints, self.path_costs(k))
             self.best_total = min(self.best_total, float(self.raw_costs[k].sum()) + self.cost.goal_terms(self.goals[k]))
             if self.params.rrt_goal_bound:  # (the bound only tightens here: the goals' lower bounds are fixed)
                 self.bounded += [j for j in open_goals if self.goal_cost[j] > self.best_total]  # cannot beat it
