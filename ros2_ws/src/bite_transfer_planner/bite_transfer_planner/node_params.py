@@ -99,6 +99,8 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
     _p("learned_recheck", "learned sampler: cluster members rechecked in turn when a representative fails "
        "the projection recheck (1: the centre alone, the paper)", range=Range(1, 1000, "[]")),
     _p("batch_size", "B: poses per projection batch (Algorithm 1)", range=_count(100_000)),
+    _p("learned_batch_size", "poses per batch of the learned sampler (its network is cheap per pose, "
+       "a batch's calls are not)", range=_count(100_000)),
     _p("max_candidates", "candidate budget of the sampler", range=_count(1_000_000_000)),
     _p("sampling_timeout", "time budget of the goal sampler", "s", range=Range(0.0, MAX_BUDGET, "(]")),
     # mouth model and pose metric

@@ -72,12 +72,20 @@ class PlannerParams:
     clearance: float = 0.001  # [m] the planner's projection checks shrink the ellipse and move the back wall by this
 
     sampler: str = "projection"  # goal check while sampling: projection (Algorithm 1) or learned (Appendix A MLP)
-    learned_threshold: float = 0.8  # learned sampler: accept a goal above this predicted probability
+    # Learned sampler: accept a goal above this predicted probability.  Low on purpose: the network's
+    # misses lie at the constraint boundary, where the deep (efficient) goals are, and the recheck
+    # below removes its false positives.  Table I (100 trials, seeds 0 and 1): 0.3 -> J_E 0.025-0.026
+    # above projection's, 60 % of accepted goals feasible; 0.8 -> 0.047-0.063 above, 82 % feasible.
+    learned_threshold: float = 0.3
     # Learned sampler, our refinement of Appendix A's recheck of the cluster centres: when a
     # cluster's representative fails the projection recheck, its next members (nearest the
     # medoid, or most efficient first) are rechecked in turn, up to this many in all; 1 = the
-    # paper (the centre alone; its cluster is then lost).
-    learned_recheck: int = 4
+    # paper (the centre alone; its cluster is then lost).  16 covers a cluster of 150 / 15 goals.
+    learned_recheck: int = 16
+    # Learned sampler: poses per batch.  A candidate costs the network ~0.5 us here, a batch's numpy
+    # calls ~0.2 ms whatever its size, so larger batches than projection's B pay (our choice; the
+    # paper gives no B): 1024 measured 3.4 ms against 4.0 ms at 512 for 150 goals (20 trials).
+    learned_batch_size: int = 1024
 
     # --- sampler budgets ------------------------------------------------------------
     batch_size: int = 512         # B: poses per projection batch (Algorithm 1)
@@ -151,7 +159,7 @@ class PlannerParams:
                     raise ValueError(f"{f.name}: must be finite, got {v!r}")
         positive = ["n_samples", "n_clusters", "efficiency_root", "alpha", "r_up", "r_down", "r_side",
                     "ray_grid_n", "ray_grid_m", "ray_grid_extent", "ray_z_max", "comfort_z_min",
-                    "batch_size", "max_candidates", "sampling_timeout", "mouth_width",
+                    "batch_size", "learned_batch_size", "max_candidates", "sampling_timeout", "mouth_width",
                     "mouth_height", "mouth_depth", "max_bites", "rrt_step", "rrt_knn",
                     "rrt_max_iterations", "rrt_goal_attempts", "rrt_timeout", "rrt_connect_steps", "edge_resolution",
                     "max_joint_step", "link_check_step", "max_linear_speed", "max_angular_speed",

@@ -58,11 +58,13 @@ planner:
     # goal check while sampling: projection (Algorithm 1) or learned (the Appendix A MLP); one of projection, learned
     sampler: projection
     # learned sampler: accept a goal above this predicted probability; in (0, 1)
-    learned_threshold: 0.8
+    learned_threshold: 0.3
     # learned sampler: cluster members rechecked in turn when a representative fails the projection recheck (1: the centre alone, the paper); in [1, 1000]
-    learned_recheck: 4
+    learned_recheck: 16
     # B: poses per projection batch (Algorithm 1); in [1, 100000]
     batch_size: 512
+    # poses per batch of the learned sampler (its network is cheap per pose, a batch's calls are not); in [1, 100000]
+    learned_batch_size: 1024
     # candidate budget of the sampler; in [1, 1000000000]
     max_candidates: 200000
     # time budget of the goal sampler [s]; in (0, 300]

@@ -99,6 +99,38 @@ def test_fast_inference_is_the_network(model):
     assert np.all(g[:, 9:9 + 24].reshape(2, 8, 3).min(axis=1) < g[:, :3])
 
 
+def test_sampling_by_parts_is_the_same_as_by_poses(model):
+    """The fast path of sample_feasible_goals (the learned check judges fork orientations and
+    offsets before they are composed) gives the same predictions, candidates and goals."""
+    from bite_transfer_planner.goals.sampling import compose_goals
+
+    scene = Scene.build("carrot", "roll-pitch")
+    check = learned.make_learned_check(scene, threshold=0.8, model=model)
+    dist = GoalDistribution.from_params(scene.params, scene.food.extents)
+    r_fork, offsets = dist.sample_parts(2000, np.random.default_rng(9))
+    poses = compose_goals(r_fork, offsets, scene.T_fork_food)
+    np.testing.assert_array_equal(poses, dist.sample(2000, np.random.default_rng(9), scene.T_fork_food))
+    fast = check.check_parts(scene.mouth, r_fork, offsets)
+    logits = check.logits(scene.mouth, poses)
+    near = np.abs(logits - check._logit_threshold) < 1e-4    # float32 rounding may flip these alone
+    assert 20 < fast.sum() < 1900 and near.sum() < 5
+    np.testing.assert_array_equal(fast[~near], (logits > check._logit_threshold)[~near])
+    with pytest.raises(ValueError, match="check_parts"):
+        check.check_parts(scene.mouth, r_fork[:3], offsets[:2])
+
+    class PosesOnly:   # the same check without the fast path
+        def __call__(self, mouth, vertices, edges, T):
+            return check(mouth, vertices, edges, T)
+
+    params = scene.params.with_(batch_size=scene.params.learned_batch_size)
+    a = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params,
+                              np.random.default_rng(4), check=check)
+    b = sample_feasible_goals(scene.mouth, scene.food, scene.T_fork_food, params,
+                              np.random.default_rng(4), check=PosesOnly())
+    assert a.reason == b.reason == "ok" and a.n_candidates == b.n_candidates
+    np.testing.assert_allclose(a.goals, b.goals, atol=1e-12)
+
+
 def test_recheck_falls_back_on_the_next_member():
     from bite_transfer_planner.goals.representatives import recheck_representatives
 

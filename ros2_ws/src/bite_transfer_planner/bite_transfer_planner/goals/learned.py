@@ -198,7 +198,7 @@ class ConstraintModel:
         bias = (ws @ np.asarray(scene_feat, np.float32) + b0).astype(np.float32)
 
         def run(G: np.ndarray) -> np.ndarray:
-            h = np.asarray(G, np.float32) @ wg
+            h = np.asarray(G, dtype=np.float32) @ wg
             h += bias
             np.maximum(h, 0.0, out=h)
             for k, (w, b) in enumerate(zip(wh, bh)):
@@ -310,6 +310,11 @@ class LearnedCheck:
             self._food_feat = scene_features(scene.mouth, scene.food, scene.T_fork_food)
             self._points = food_points(scene.food, scene.T_fork_food)
             self._goal_map = goal_feature_map(self._points)
+            # pose entries of T_mouth_food from the fork's: R_food = R_fork @ R_fork_food is linear in
+            # R_fork's entries (row-major: kron(I3, R_fork_food)); the translation is the offset itself
+            fold = np.eye(12)
+            fold[:9, :9] = np.kron(np.eye(3), np.asarray(scene.T_fork_food, float)[:3, :3])
+            self._fork_map = fold @ self._goal_map
 
     def bind(self, scene: Scene, threshold: float | None = None) -> LearnedCheck:
         """A check for ``scene`` sharing this one's model."""
@@ -322,17 +327,37 @@ class LearnedCheck:
 
     def logits(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
         """(B,) logits of the goals (the scene's part of the network cached per mouth size)."""
+        return self._net(mouth, "food")(pose_entries(T_mouth_food))
+
+    def _net(self, mouth: MouthModel, pose: str):
+        """The scene's network for a mouth size, taking the food's ("food") or the fork's ("fork")
+        pose entries (cached per mouth size)."""
         if self._food_feat is None:
             raise ValueError("LearnedCheck: not bound to a scene (use bind(scene))")
         if not isinstance(mouth, MouthModel):
             raise ValueError(f"mouth: expected a MouthModel, got {type(mouth).__name__}")
-        key = (mouth.width, mouth.height, mouth.depth)
+        key = (mouth.width, mouth.height, mouth.depth, pose)
         net = self._nets.get(key)
         if net is None:
             sf = self._food_feat.copy()
-            sf[:3] = key
-            net = self._nets[key] = self.model.scene_logits(sf, self._goal_map)
-        return net(pose_entries(T_mouth_food))
+            sf[:3] = key[:3]
+            net = self._nets[key] = self.model.scene_logits(
+                sf, self._goal_map if pose == "food" else self._fork_map)
+        return net
+
+    def check_parts(self, mouth: MouthModel, r_fork: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """(B,) bool for goals given as fork_tip orientations r_fork (B, 3, 3) and food-centre
+        offsets (B, 3) in the mouth frame, the food held at the bound scene's T_fork_food: the same
+        predictions as ``self(mouth, ..., compose_goals(r_fork, offsets, T_fork_food))`` without
+        composing the poses (the fast path of sample_feasible_goals)."""
+        r = np.asarray(r_fork)
+        if r.ndim != 3 or r.shape[1:] != (3, 3) or np.shape(offsets) != (len(r), 3):
+            raise ValueError(f"check_parts: expected r_fork (B, 3, 3) and offsets (B, 3), got "
+                             f"{r.shape} and {np.shape(offsets)}")
+        entries = np.empty((len(r), 12), dtype=np.float32)
+        entries[:, :9] = r.reshape(len(r), 9)
+        entries[:, 9:] = offsets
+        return self._net(mouth, "fork")(entries) > self._logit_threshold
 
     def _features(self, mouth: MouthModel, T_mouth_food) -> np.ndarray:
         """(B, 62) features of the goals (for :meth:`ConstraintModel.logits`)."""

@@ -110,16 +110,26 @@ class GoalDistribution:
         """(n, 3) food-centre positions [m] in the mouth frame, uniform in the box."""
         return self.offset_min + rng.random((n, 3)) * (self.offset_max - self.offset_min)
 
+    def sample_parts(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """The draws of :meth:`sample` before they are composed with the food's pose on the fork:
+        fork_tip orientations (n, 3, 3) and food-centre offsets (n, 3) in the mouth frame (the
+        same random stream: ``compose_goals(*sample_parts(n, rng), T) == sample(n, rng, T)``)."""
+        return self.sample_fork_rotations(n, rng), self.sample_offsets(n, rng)
+
     def sample(self, n: int, rng: np.random.Generator, T_fork_food) -> np.ndarray:
         """(n, 4, 4) goal food poses T_mouth_food ~ D_g for the food held at T_fork_food (4,4)."""
-        t_ff = np.asarray(T_fork_food, dtype=float)
-        r_fork = self.sample_fork_rotations(n, rng)
-        pos = self.sample_offsets(n, rng)
-        out = np.zeros((n, 4, 4))
-        out[:, :3, :3] = r_fork @ t_ff[:3, :3]
-        out[:, :3, 3] = pos
-        out[:, 3, 3] = 1.0
-        return out
+        return compose_goals(*self.sample_parts(n, rng), T_fork_food)
+
+
+def compose_goals(r_fork: np.ndarray, offsets: np.ndarray, T_fork_food) -> np.ndarray:
+    """(n, 4, 4) T_mouth_food = [r_fork @ R_fork_food | offsets] from fork orientations (n, 3, 3)
+    and food-centre offsets (n, 3) in the mouth frame."""
+    t_ff = np.asarray(T_fork_food, dtype=float)
+    out = np.zeros((len(r_fork), 4, 4))
+    out[:, :3, :3] = r_fork @ t_ff[:3, :3]
+    out[:, :3, 3] = offsets
+    out[:, 3, 3] = 1.0
+    return out
 
 
 # ----------------------------------------------------------------------------- Algorithm 1
@@ -153,14 +163,19 @@ class SamplingResult:
 
 def sample_feasible_goals(mouth: MouthModel, food, T_fork_food, params, rng: np.random.Generator,
                           attached=None, check=projection_check, distribution=None) -> SamplingResult:
-    """Algorithm 1: draw batches of ``params.batch_size`` goals from D_g and keep the
-    collision-free ones until ``params.n_samples`` are found, ``params.max_candidates`` were
-    drawn ("candidate budget exhausted") or ``params.sampling_timeout`` passed ("timeout").
+    """Algorithm 1: draw batches of ``params.batch_size`` goals from D_g (``learned_batch_size``
+    with the learned check) and keep the collision-free ones until ``params.n_samples`` are
+    found, ``params.max_candidates`` were drawn ("candidate budget exhausted") or
+    ``params.sampling_timeout`` passed ("timeout").
 
     food: FoodModel; T_fork_food (4,4) p_f; attached: rigid bodies in the food frame
     [(verts, edges or faces)]; check(mouth, vertices, edges, T (B,4,4)) -> bool (B,);
     distribution: a GoalDistribution (default: from params and the food's extents).
     Never loops forever; a food that cannot fit returns zero goals with the reason.
+    A check with a ``check_parts(mouth, r_fork (B,3,3), offsets (B,3)) -> bool (B,)`` method (the
+    learned check, bound to this food and T_fork_food) and a distribution with ``sample_parts``
+    take a faster path: the candidates are judged before they are composed, and only the
+    accepted ones become (4, 4) poses.  The random stream and the goals are the same.
     """
     t0 = time.perf_counter()
     t_ff = validate_transforms(T_fork_food, "T_fork_food")
@@ -169,6 +184,8 @@ def sample_feasible_goals(mouth: MouthModel, food, T_fork_food, params, rng: np.
     dist = distribution or GoalDistribution.from_params(params, food.extents)
     verts, edges = combine_bodies(food.vertices, food.edges, attached)
     need = int(params.n_samples)
+    by_parts = getattr(check, "check_parts", None) if hasattr(dist, "sample_parts") else None
+    batch = params.learned_batch_size if hasattr(check, "check_parts") else params.batch_size
     accepted: list[np.ndarray] = []
     n_acc = n_cand = n_batches = 0
     reason = "ok"
@@ -179,13 +196,18 @@ def sample_feasible_goals(mouth: MouthModel, food, T_fork_food, params, rng: np.
         if time.perf_counter() - t0 > params.sampling_timeout:
             reason = "timeout"
             break
-        b = int(min(params.batch_size, params.max_candidates - n_cand))
-        cand = dist.sample(b, rng, t_ff)
-        ok = check(mouth, verts, edges, cand)
+        b = int(min(batch, params.max_candidates - n_cand))
+        if by_parts is not None:
+            r_fork, offsets = dist.sample_parts(b, rng)
+            ok = by_parts(mouth, r_fork, offsets)
+            good = compose_goals(r_fork[ok], offsets[ok], t_ff) if np.any(ok) else None
+        else:
+            cand = dist.sample(b, rng, t_ff)
+            ok = check(mouth, verts, edges, cand)
+            good = cand[ok] if np.any(ok) else None
         n_cand += b
         n_batches += 1
-        if np.any(ok):
-            good = cand[ok]
+        if good is not None:
             accepted.append(good)
             n_acc += len(good)
     goals = np.concatenate(accepted)[:need] if accepted else np.zeros((0, 4, 4))
