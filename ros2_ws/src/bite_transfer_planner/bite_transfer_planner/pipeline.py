@@ -244,7 +244,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}
         far = (f"; {len(rrt.too_far)} need a joint to turn more than joint_range_limit "
-               f"{cost.range_limit:.2f} rad (not searched)") if rrt.too_far else ""
+               f"{cost.range_limit:.2f} rad (not searched{_widest_turn(scene, goalset.goals, rrt.too_far, q0)})"
+               if rrt.too_far and not relaxed else "")
         if not plans:
             status = Status.TIMEOUT if rrt.timed_out else Status.PLANNING_FAILED
             why = "time budget" if rrt.timed_out else "iteration budget"

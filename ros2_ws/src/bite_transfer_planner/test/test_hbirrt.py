@@ -1,6 +1,8 @@
 """h-BiRRT planning (Algorithm 2): success, exact validity of every path, determinism, methods,
 baselines, multi-bite, bad input."""
 
+import re
+
 import numpy as np
 import pytest
 from bite_transfer_planner.costs.comfort import ComfortCache
@@ -231,6 +233,9 @@ def test_joint_range_limit_bounds_every_joints_sweep(planner):
                 ok, why = verify_plan(scene, p)
                 assert ok, why
             assert r.stats["too_far"] and "joint_range_limit" in r.message
+            # the message names the joint the nearest goal beyond the limit would turn, and how far
+            m = re.search(r"the nearest needs (panda_joint\d) to turn ([\d.]+) rad", r.message)
+            assert m and float(m.group(2)) > 1.5, r.message
         scene.close()
     print("largest joint range per plan:", ranges)
     assert ranges[0.0][0] > 1.5
