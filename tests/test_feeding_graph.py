@@ -68,6 +68,10 @@ def test_demo_feeds_a_carrot_in_several_bites(tmp_path):
         if b["outcome"] == "bitten":  # (an attempt the person did not bite leaves the food as it was)
             assert b["volume_after"] < b["volume_before"]
         assert all(v >= 0.0 for v in b["durations"].values())
+        plan = b["plan"]  # the arm's part: start and goal joints, joint travel, the widest single-joint range
+        assert len(plan["start_joints"]) == 7 and len(plan["goal_joints"]) == 7
+        assert plan["joint_travel"] >= plan["largest_joint_range"] > 0.0
+        assert b["food"]["volume"] == pytest.approx(b["volume_before"]) and len(b["food"]["pose_on_fork"]) == 7
     names = set(os.listdir(out))
     assert {"summary.json", "force.png", "bite_1.png", "bite_2.png"} <= names
     assert any(n.startswith("frame_") for n in names)

@@ -151,6 +151,24 @@ def plan_costs(plan) -> dict:
             "search_time": plan.planning_time}
 
 
+def plan_motion(plan) -> dict:
+    """The arm's part of a plan: its start and goal joints [rad], the joint travel (sum of |dq| over
+    the 7 joints) [rad] and the largest range of one joint over the path [rad] (None without joints)."""
+    q = np.array([list(p.positions) for p in plan.joint_trajectory.points], dtype=float).reshape(-1, 7)
+    if not len(q):
+        return {"start_joints": None, "goal_joints": None, "joint_travel": None, "largest_joint_range": None}
+    return {"start_joints": q[0].round(4).tolist(), "goal_joints": q[-1].round(4).tolist(),
+            "joint_travel": float(np.abs(np.diff(q, axis=0)).sum()),
+            "largest_joint_range": float((q.max(axis=0) - q.min(axis=0)).max())}
+
+
+def food_record(food) -> dict:
+    """The perceived food the planner got: its pose on the fork (x y z qx qy qz qw) [m], extents [m],
+    volume [m^3]."""
+    e = food.extents
+    return {"pose_on_fork": pose_xyz_quat(food.pose_on_fork), "extents": [e.x, e.y, e.z], "volume": food.volume}
+
+
 def summary(result, watcher: DemoWatcher, t_start: float, t_end: float, options: dict) -> dict:
     """The summary.json dict of one Feed goal."""
     with watcher.lock:
@@ -165,7 +183,9 @@ def summary(result, watcher: DemoWatcher, t_start: float, t_end: float, options:
             "volume_before": r.volume_before, "volume_after": r.volume_after,
             "true_volume_taken": bites[r.index - 1][1].volume_taken if r.index - 1 < len(bites) else None,
             "true_volume_left": bites[r.index - 1][1].volume_left if r.index - 1 < len(bites) else None,
-            "plan": {"method": r.plan.method, "waypoints": len(r.plan.fork_poses), **plan_costs(r.plan)},
+            "plan": {"method": r.plan.method, "waypoints": len(r.plan.fork_poses), **plan_costs(r.plan),
+                     **plan_motion(r.plan)},
+            "food": food_record(r.food),
             "planning_time": r.planning_time, "peak_force": r.peak_force, "mean_force": r.mean_force,
             "contact_time": r.contact_time,
             "durations": {"perceive": r.perceive_duration, "plan": r.plan_duration, "execute": r.execute_duration,
