@@ -103,6 +103,10 @@ nodes:
     package: bite_transfer_planner
     executable: planner
     parameter_files: ["$(find-pkg-share bite_transfer_planner)/config/planner.yaml"]
+    # the calmer arm's limits as a preference here: between bites the efficient goals for what is left on
+    # the fork can need the wrist to roll past roll_limit (the demo's cut carrot: J_E 0.91 with the limits,
+    # 0.56 with calm_slack 0.3, 4 seeds); it costs a second plan (evaluate's plans stay as measured)
+    parameters: {calm_slack: 0.3}
     nice: 10   # seconds of search at 100 % of a core: after everything that watches the person
 
   - name: feeding_coordinator

@@ -52,7 +52,7 @@ def generate_launch_description() -> LaunchDescription:
                           "max_innovation": 0.012}],
              prefix="chrt -f 42", output="screen"),
         Node(package="bite_transfer_planner", executable="planner", name="planner",
-             parameters=[os.path.join(planner, "config", "planner.yaml")],
+             parameters=[os.path.join(planner, "config", "planner.yaml"), {"calm_slack": 0.3}],
              prefix="nice -n 10", output="screen"),
         Node(package="bite_transfer_control", executable="feeding_coordinator", name="feeding_coordinator",
              parameters=[os.path.join(control, "config", "feeding_coordinator.yaml")],

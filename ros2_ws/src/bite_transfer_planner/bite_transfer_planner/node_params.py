@@ -132,6 +132,9 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
     _p("joint_range_limit", "a calmer arm (0 = off, the paper): in the weighted methods' plans no joint sweeps a range "
        "wider than this over the path (goals farther than this from the start joints are not searched)", "rad",
        range=Range(0.0, 2 * math.pi, "[]")),
+    _p("calm_slack", "the calmer arm's roll_limit and joint_range_limit as a preference (0 = hard limits): the "
+       "weighted methods also plan without them and take that plan when its total cost is more than this below "
+       "the calm plan's (a second plan)", range=Range(0.0, 100.0, "[]")),
     _p("goal_ik_pull", "a calmer arm (0 = off, the paper): steps that move each goal's IK solution (weighted "
        "methods) along the arm's self-motion toward the start joints, the fork where it was", range=Range(0, 1000)),
     _p("joint_shortcut_iterations", "a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path "

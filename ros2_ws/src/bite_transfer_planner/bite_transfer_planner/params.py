@@ -129,6 +129,12 @@ class PlannerParams:
     # joints, the fork where it was (PandaFork.pull_toward); the exact check runs on the pulled joints
     # (on the first solution if those fail it).  0: the goal's first IK solution.
     goal_ik_pull: int = 20
+    # [cost] the calmer arm's roll_limit and joint_range_limit as a preference (0 = hard limits): the weighted
+    # methods also plan without them (the paper's free roll, no range limit) and take that plan when its
+    # total cost is more than this below the calm plan's (BitePlanner.plan).  Costs a second plan.  Off
+    # here (Table III and item 3's limits hold as measured); the feeding graph sets 0.3: from a start where
+    # the efficient goals need the wrist to roll 2.1-2.4 rad (the demo's cut carrot), J_E 0.91 -> 0.56.
+    calm_slack: float = 0.0
     smooth_best: int = 3            # smooth the cheapest this many paths (the rest are alternatives)
     # The calmer arm's fourth (0 = off, the paper): after the shortcut, this many attempts to
     # replace a stretch of a smoothed path by the straight joint-space motion (the whole path first),
@@ -170,8 +176,8 @@ class PlannerParams:
         for name in ["beta_e", "beta_c", "gamma_c", "rotation_weight", "widen_fraction",
                      "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
                      "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance",
-                     "joint_travel_weight", "joint_range_limit", "goal_ik_pull", "joint_shortcut_iterations",
-                     "joint_shortcut_tolerance"]:
+                     "joint_travel_weight", "joint_range_limit", "calm_slack", "goal_ik_pull",
+                     "joint_shortcut_iterations", "joint_shortcut_tolerance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

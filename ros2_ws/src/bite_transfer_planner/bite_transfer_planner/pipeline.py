@@ -25,7 +25,7 @@ import numpy as np
 from bite_transfer_core.geometry.robot import PandaFork
 
 from bite_transfer_planner.costs.comfort import ComfortCache
-from bite_transfer_planner.costs.model import CostModel, Weights
+from bite_transfer_planner.costs.model import WEIGHTED_METHODS, CostModel, Weights
 from bite_transfer_planner.goals.fixed import fixed_distribution
 from bite_transfer_planner.goals.representatives import Goal, find_goals
 from bite_transfer_planner.scene import Scene
@@ -117,8 +117,34 @@ class BitePlanner:
         # Bad requests come back as INVALID_REQUEST (validated first); anything raised while
         # planning is a bug and propagates (the node reports it as PLANNING_FAILED).
         result = plan_bite(scene, method, weights or Weights(), seed, timeout, start_q)
+        p = scene.params
+        calm = p.roll_limit < math.pi or p.joint_range_limit > 0
+        left = None if not timeout else timeout - (time.perf_counter() - t0)
+        if (p.calm_slack > 0 and calm and method in WEIGHTED_METHODS and (left is None or left > 0)
+                and result.status in (Status.SUCCESS, Status.PLANNING_FAILED, Status.NO_FEASIBLE_GOALS)):
+            result = self._calm_or_free(scene, result, method, weights or Weights(), seed, left, start_q)
         result.timings["total"] = time.perf_counter() - t0
         return result
+
+    def _calm_or_free(self, scene, calm: PlanResult, method, weights, seed, timeout, start_q) -> PlanResult:
+        """``calm_slack``: the plan without the calmer arm's limits (roll_limit pi, no joint_range_limit)
+        when it costs more than calm_slack less than the calm plan (or the calm search found none)."""
+        p = scene.params
+        free_scene = dataclasses.replace(scene, params=p.with_(roll_limit=math.pi, joint_range_limit=0.0))
+        free_scene.use_robot(self.robot)
+        bound = calm.plan.total_cost - p.calm_slack if calm.status is Status.SUCCESS else math.inf
+        free = plan_bite(free_scene, method, weights, seed, timeout, start_q, bound=bound)
+        calm.stats["calm_relaxed"] = False
+        if free.status is not Status.SUCCESS:
+            return calm
+        if calm.status is Status.SUCCESS and free.plan.total_cost + p.calm_slack >= calm.plan.total_cost:
+            return calm
+        was = f"cost {calm.plan.total_cost:.3f}" if calm.status is Status.SUCCESS else f"failed ({calm.status.name})"
+        free.message += (f"; without the calmer arm's limits (roll_limit {p.roll_limit:g}, joint_range_limit "
+                         f"{p.joint_range_limit:g} rad): the calm plan {was}, this one {free.plan.total_cost:.3f} "
+                         f"(calm_slack {p.calm_slack:g})")
+        free.stats["calm_relaxed"] = True
+        return free
 
 
 def make_plan(scene: Scene, method: str, cost: CostModel, comfort, goal: Goal, goal_index: int,
@@ -168,9 +194,11 @@ def _widest_turn(scene: Scene, goals: list[Goal], which: list[int], q0: np.ndarr
 
 
 def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeout: float | None = None,
-              start_q: np.ndarray | None = None, comfort: ComfortCache | None = None) -> PlanResult:
+              start_q: np.ndarray | None = None, comfort: ComfortCache | None = None,
+              bound: float = math.inf) -> PlanResult:
     """The pipeline: goals (goals.py; fixed-orientation goals for ``fixed``), h-BiRRT to every
-    goal, smoothing, pick. See planner.BitePlanner.plan for the public entry point."""
+    goal, smoothing, pick. See planner.BitePlanner.plan for the public entry point.  ``bound``: only
+    goals whose lower bound on the total is at most this are searched (a plan it must beat)."""
     t0 = time.perf_counter()
     params = scene.params
     try:
@@ -200,7 +228,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         t_plan = time.perf_counter()
         deadline = t_plan + max(0.0, budget - (t_plan - t0) if timeout else budget)
         rng = np.random.default_rng(seed)
-        rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline)
+        rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline, bound)
         rrt.run()
         relaxed = ""
         if not rrt.connections and (rrt.too_far or rrt.range_refused) and not rrt.timed_out:
@@ -209,7 +237,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             relaxed = (f"; no path within joint_range_limit {cost.range_limit:.2f} rad ({len(rrt.too_far)} goals "
                        f"beyond it{_widest_turn(scene, goalset.goals, rrt.too_far, q0)}): planned without the limit")
             cost = dataclasses.replace(cost, range_limit=0.0)
-            rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline)
+            rrt = HBiRRT(scene, goalset.goals, t_start, q0, cost, comfort, rng, deadline, bound)
             rrt.run()
         # Raw paths for every reached goal; the cheapest few are smoothed (smoothing never
         # raises a cost, so a smoothed path can only overtake raw ones), then all are ranked.

@@ -107,6 +107,8 @@ planner:
     joint_travel_weight: 0.02
     # a calmer arm (0 = off, the paper): in the weighted methods' plans no joint sweeps a range wider than this over the path (goals farther than this from the start joints are not searched) [rad]; in [0, 6.283185307]
     joint_range_limit: 1.5
+    # the calmer arm's roll_limit and joint_range_limit as a preference (0 = hard limits): the weighted methods also plan without them and take that plan when its total cost is more than this below the calm plan's (a second plan); in [0, 100]
+    calm_slack: 0.0
     # a calmer arm (0 = off, the paper): steps that move each goal's IK solution (weighted methods) along the arm's self-motion toward the start joints, the fork where it was; in [0, 1000]
     goal_ik_pull: 20
     # a calmer arm (0 = the paper): attempts to replace a stretch of a smoothed path (weighted methods) by the straight joint-space motion (the whole path first); in [0, 100000]

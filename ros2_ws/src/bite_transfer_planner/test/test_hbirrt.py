@@ -276,3 +276,31 @@ def test_no_goal_within_the_joint_range_limit_plans_without_it(planner):
     assert r.status is Status.SUCCESS and not r.stats["range_relaxed"], r.message
     assert float(np.ptp(r.plan.joints, axis=0).max()) <= 1.5 + 1e-9
     scene.close()
+
+
+def test_calm_slack_takes_the_free_plan_when_it_is_far_cheaper(planner):
+    # the demo's carrot after two bites (the piece perceived 1.6 cm off the fork's axis): from home its
+    # efficient goals need the wrist to roll past roll_limit; with calm_slack the planner also plans
+    # without the calmer arm's limits and takes that plan, saying so
+    from bite_transfer_core.geometry.foods import make_food
+    from bite_transfer_core.geometry.mouth import MouthModel
+    from bite_transfer_core.transforms import pose_to_matrix
+
+    t_ff = pose_to_matrix(np.array([0.0, -0.016, -0.007]), np.array([-0.541, -0.531, -0.455, 0.467]))
+    results = {}
+    for slack in (0.0, 0.3):
+        params = PlannerParams(calm_slack=slack)
+        scene = Scene(make_food("carrot", scale=(21 / 18, 1.0, 0.6)), t_ff,
+                      MouthModel(params.mouth_width, params.mouth_height, params.mouth_depth), params=params)
+        results[slack] = r = planner.plan(scene, "ce", seed=1)
+        assert r.status is Status.SUCCESS, r.message
+        ok, why = verify_plan(scene, r.plan)
+        assert ok, why
+        scene.close()
+    calm, free = results[0.0], results[0.3]
+    assert "calm_relaxed" not in calm.stats and free.stats["calm_relaxed"], free.message
+    assert "without the calmer arm's limits" in free.message
+    assert free.plan.total_cost + 0.3 < calm.plan.total_cost
+    assert free.plan.efficiency_cost < calm.plan.efficiency_cost - 0.3
+    with pytest.raises(ValueError, match="calm_slack"):
+        PlannerParams(calm_slack=-0.1)

@@ -95,8 +95,10 @@ class HBiRRT:
     """Algorithm 2 for one scene, start and goal set."""
 
     def __init__(self, scene: Scene, goals: list[Goal], t_start, q_start, cost: CostModel,
-                 comfort: ComfortCache | None, rng: np.random.Generator, deadline: float):
+                 comfort: ComfortCache | None, rng: np.random.Generator, deadline: float,
+                 bound: float = math.inf):
         self.scene = scene
+        self.bound = float(bound)  # goals whose lower bound is above this are not searched (a plan to beat)
         self.params = scene.params
         self.goals = goals
         self.cost = cost
@@ -235,6 +237,9 @@ class HBiRRT:
         if self.cost.range_limit:
             self.too_far = [k for k in open_goals if not self.range_ok(np.array([self.start.q[0], self.goals[k].q]))]
             open_goals = [k for k in open_goals if k not in self.too_far]
+        if math.isfinite(self.bound):  # only goals that could give a path cheaper than the bound
+            self.bounded += [k for k in open_goals if self.goal_cost[k] > self.bound]
+            open_goals = [k for k in open_goals if self.goal_cost[k] <= self.bound]
         attempts = np.zeros(len(self.goals), dtype=int)
         while open_goals and self.iterations < self.params.rrt_max_iterations:
             if time.perf_counter() > self.deadline:
