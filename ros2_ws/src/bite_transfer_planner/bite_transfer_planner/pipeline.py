@@ -116,13 +116,14 @@ class BitePlanner:
         scene.use_robot(self.robot)
         # Bad requests come back as INVALID_REQUEST (validated first); anything raised while
         # planning is a bug and propagates (the node reports it as PLANNING_FAILED).
-        result = plan_bite(scene, method, weights or Weights(), seed, timeout, start_q)
+        weights = weights or Weights()
+        result = plan_bite(scene, method, weights, seed, timeout, start_q)
         p = scene.params
-        calm = p.roll_limit < math.pi or p.joint_range_limit > 0
+        limited = p.roll_limit < math.pi or p.joint_range_limit > 0
         left = None if not timeout else timeout - (time.perf_counter() - t0)
-        if (p.calm_slack > 0 and calm and method in WEIGHTED_METHODS and (left is None or left > 0)
+        if (p.calm_slack > 0 and limited and method in WEIGHTED_METHODS and (left is None or left > 0)
                 and result.status in (Status.SUCCESS, Status.PLANNING_FAILED, Status.NO_FEASIBLE_GOALS)):
-            result = self._calm_or_free(scene, result, method, weights or Weights(), seed, left, start_q)
+            result = self._calm_or_free(scene, result, method, weights, seed, left, start_q)
         result.timings["total"] = time.perf_counter() - t0
         return result
 
@@ -273,7 +274,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                                                                                - set(rrt.connections))}
         far = (f"; {len(rrt.too_far)} need a joint to turn more than joint_range_limit "
                f"{cost.range_limit:.2f} rad (not searched{_widest_turn(scene, goalset.goals, rrt.too_far, q0)})"
-               if rrt.too_far and not relaxed else "")
+               if rrt.too_far else "")
         if not plans:
             status = Status.TIMEOUT if rrt.timed_out else Status.PLANNING_FAILED
             why = "time budget" if rrt.timed_out else "iteration budget"

@@ -198,7 +198,7 @@ class ConstraintModel:
         bias = (ws @ np.asarray(scene_feat, np.float32) + b0).astype(np.float32)
 
         def run(G: np.ndarray) -> np.ndarray:
-            h = np.asarray(G, dtype=np.float32) @ wg
+            h = np.asarray(G, np.float32) @ wg
             h += bias
             np.maximum(h, 0.0, out=h)
             for k, (w, b) in enumerate(zip(wh, bh)):

@@ -184,8 +184,9 @@ def sample_feasible_goals(mouth: MouthModel, food, T_fork_food, params, rng: np.
     dist = distribution or GoalDistribution.from_params(params, food.extents)
     verts, edges = combine_bodies(food.vertices, food.edges, attached)
     need = int(params.n_samples)
-    by_parts = getattr(check, "check_parts", None) if hasattr(dist, "sample_parts") else None
-    batch = params.learned_batch_size if hasattr(check, "check_parts") else params.batch_size
+    learned = getattr(check, "check_parts", None)
+    by_parts = learned if hasattr(dist, "sample_parts") else None
+    batch = params.batch_size if learned is None else params.learned_batch_size
     accepted: list[np.ndarray] = []
     n_acc = n_cand = n_batches = 0
     reason = "ok"
