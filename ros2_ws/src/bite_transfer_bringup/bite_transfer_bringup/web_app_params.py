@@ -57,6 +57,10 @@ SCHEMA: tuple[ParamDef, ...] = unique((
     ParamDef("food_service", "str", "/sim/set_food", "SetFood service that puts the food the page chooses on the "
              "fork (fake_hardware's); empty: none (a real arm: the page feeds what is on the fork)", read_only=True,
              constraint="a service name or empty", validator=_service),
+    ParamDef("server_priority", "int", 0, "the server's thread (it reads every command, STOP among them) under "
+             "SCHED_FIFO at this priority, as a driver's thread: above the graph's loops and sensors, a STOP is read "
+             "while they take the cores (needs CAP_SYS_NICE, else nice -5 or the normal policy; 0: the node's own "
+             "policy)", range=Range(0, 99), read_only=True),
     ParamDef("update_rate", "float", 10.0, "state updates sent to each page", "Hz", range=Range(1.0, 50.0)),
     ParamDef("camera_rate", "float", 5.0, "camera frames sent to each page at most", "Hz", range=Range(0.5, 30.0)),
     ParamDef("jpeg_quality", "int", 80, "JPEG quality of the camera frames", range=Range(10, 100)),

@@ -125,4 +125,8 @@ nodes:
     # Chromium on the same two cores to the server (tests/test_web_app.py): at nice 0 138 and 391 ms (2 runs), at
     # FIFO 10 1, 5, 249 and 260 ms, at nice -10 6, 8 and 698 ms: the browser beside the graph is most of it; the
     # server to the watchdog took 2-100 ms. (At nice 5 the page got 4 updates and under one frame a second.)
+    # The server's thread alone (server_priority) under SCHED_FIFO 50, above the sensors and the loops: a command
+    # sent over the socket during a feed was read by the server in a median 4 ms, p90 33 ms, max 0.74 s (a Python
+    # client, 130 commands), against 13 ms, 212 ms and 1.1 s with the thread at the process's nice -10.
+    parameters: {server_priority: 50}
     nice: -10

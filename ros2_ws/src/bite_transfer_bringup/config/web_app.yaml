@@ -14,6 +14,8 @@ web_app:
     stop_on_disconnect: true
     # SetFood service that puts the food the page chooses on the fork (fake_hardware's); empty: none (a real arm: the page feeds what is on the fork); a service name or empty; read-only (set at start)
     food_service: "/sim/set_food"
+    # the server's thread (it reads every command, STOP among them) under SCHED_FIFO at this priority, as a driver's thread: above the graph's loops and sensors, a STOP is read while they take the cores (needs CAP_SYS_NICE, else nice -5 or the normal policy; 0: the node's own policy); in [0, 99]; read-only (set at start)
+    server_priority: 0
     # state updates sent to each page [Hz]; in [1, 50]
     update_rate: 10.0
     # camera frames sent to each page at most [Hz]; in [0.5, 30]

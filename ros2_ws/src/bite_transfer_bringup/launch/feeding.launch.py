@@ -58,6 +58,6 @@ def generate_launch_description() -> LaunchDescription:
              parameters=[os.path.join(control, "config", "feeding_coordinator.yaml")],
              output="screen"),
         Node(package="bite_transfer_bringup", executable="web_app", name="web_app",
-             parameters=[os.path.join(bringup, "config", "web_app.yaml")],
+             parameters=[os.path.join(bringup, "config", "web_app.yaml"), {"server_priority": 50}],
              prefix="nice -n -10", output="screen"),
     ])

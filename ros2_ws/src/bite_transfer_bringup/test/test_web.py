@@ -129,3 +129,28 @@ def test_the_shipped_config_is_the_schema_s():
 
     shipped = open(os.path.join(get_package_share_directory("bite_transfer_bringup"), "config", "web_app.yaml")).read()
     assert shipped == wp.config_yaml()
+
+
+def test_the_server_s_thread_alone_runs_at_its_priority():
+    """server_priority puts the thread that reads the page's commands under SCHED_FIFO (where this user may:
+    root or CAP_SYS_NICE), not the process; the server serves meanwhile."""
+    import os
+    import urllib.request
+
+    from bite_transfer_bringup.web.server import ServerConfig, WebServer
+
+    said: list[str] = []
+    server = WebServer(PageState(0.25, 3.0), None, ServerConfig(port=0, priority=7), log=said.append)
+    port = server.start()
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=10) as r:
+            assert json.load(r)["watchdog"]["level"] == "UNKNOWN"
+        assert len(said) == 1 and said[0].startswith("the server's thread: "), said
+        tid = server._thread.native_id
+        if said[0].endswith("SCHED_FIFO 7"):
+            assert os.sched_getscheduler(tid) == os.SCHED_FIFO and os.sched_getparam(tid).sched_priority == 7
+        else:  # (no permission: it says what it got instead)
+            assert os.sched_getscheduler(tid) == os.SCHED_OTHER
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER  # (the process's other threads keep their policy)
+    finally:
+        server.stop()

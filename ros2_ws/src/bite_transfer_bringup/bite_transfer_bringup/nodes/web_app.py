@@ -80,9 +80,12 @@ class WebApp(Node):
         self.create_subscription(DiagnosticArray, "/watchdog/status", self._on_watchdog, best_effort(5))
         self.create_subscription(BitePlan, "/bite_plan", self._on_plan, LATCHED)
         self.create_subscription(Feed.Impl.FeedbackMessage, "/feed/_action/feedback", self._on_feedback, 10)
-        self._pose = PolledSubscription(self, PoseStamped, "/ee_pose", best_effort(50))
+        # (only the latest pose and twist are shown: a history of one, so a 20 Hz drain takes one message, not the
+        # 25 of a 500 Hz stream: with 50, the pose's deserialisation was the node's largest holder of the GIL that
+        # the server's thread needs to read a STOP)
+        self._pose = PolledSubscription(self, PoseStamped, "/ee_pose", best_effort(1))
         self._force = PolledSubscription(self, WrenchStamped, "/ft_sensor/compensated", best_effort(1000), raw=True)
-        self._twist = PolledSubscription(self, TwistStamped, "/cmd_twist", best_effort(1000), raw=True)
+        self._twist = PolledSubscription(self, TwistStamped, "/cmd_twist", best_effort(1), raw=True)
         self.create_timer(0.05, self._drain)
         self._feed = ActionClient(self, Feed, "/feed")
         self._estop = self.create_client(Trigger, "/watchdog/estop")
@@ -90,7 +93,7 @@ class WebApp(Node):
         self._set_food = self.create_client(SetFood, v["food_service"]) if v["food_service"] else None
         self.create_timer(1.0, self._check_food_service)
         cfg = ServerConfig(v["host"], v["port"], v["token"], v["stop_on_disconnect"], v["update_rate"],
-                           v["camera_rate"])
+                           v["camera_rate"], v["server_priority"])
         self.server = WebServer(self.state, self, cfg, log=self.get_logger().warning)
         self.port = port = self.server.start()  # ValueError: the address is taken or not this machine's
         if not wp.loopback(v["host"]) and not v["token"]:

@@ -25,6 +25,8 @@ import time
 from dataclasses import dataclass
 from urllib.parse import urlparse
 
+from bite_transfer_core.realtime import set_fifo
+
 from bite_transfer_bringup.web.commands import MAX_COMMAND_BYTES, CommandError, parse_command
 from bite_transfer_bringup.web.state import PageState
 
@@ -42,6 +44,7 @@ class ServerConfig:
     stop_on_disconnect: bool = True
     update_rate: float = 10.0  # [Hz] snapshots per socket
     camera_rate: float = 5.0  # [Hz] camera frames per socket at most
+    priority: int = 0  # SCHED_FIFO priority of the server's thread (0: the process's own policy)
 
 
 def make_app(state: PageState, actions, config: ServerConfig, log=print):
@@ -166,9 +169,16 @@ class WebServer:
         self.config = config
         app = make_app(state, actions, config, log)
         self._server = uvicorn.Server(uvicorn.Config(app, host=config.host, port=config.port, log_level="warning",
-                                                     ws="websockets-sansio", lifespan="off", access_log=False))
+                                                     ws="websockets-sansio", ws_per_message_deflate=False,
+                                                     lifespan="off", access_log=False))
+        # (no per-message deflate: the frames are JPEG already and a state is a few kB on loopback or a LAN;
+        # compressing them was 4 % of the node's samples, on the thread that reads a STOP)
         self._server.install_signal_handlers = lambda: None  # (the node owns SIGINT)
-        self._thread = threading.Thread(target=self._server.run, name="web_app_server", daemon=True)
+        def run() -> None:
+            if config.priority:  # this thread only (its event loop reads every command, STOP among them)
+                log(f"the server's thread: {set_fifo(config.priority)}")
+            self._server.run()
+        self._thread = threading.Thread(target=run, name="web_app_server", daemon=True)
 
     def start(self, timeout: float = 10.0) -> int:
         """Serve; the bound port once listening (ValueError naming host and port if it could not bind)."""

@@ -160,8 +160,7 @@ class PageState:
             wd = dict(self.watchdog)
             frame = self.frame
             out = {"feed": dict(self.feed), "plan": None if self.plan is None else dict(self.plan),
-                   "force": {"t": [round(t - now, 3) for t, _ in forces], "f": [round(f, 4) for _, f in forces],
-                             "dead_band": self.dead_band, "hard_limit": self.hard_limit, "window": self.force_window},
+                   "force": {"dead_band": self.dead_band, "hard_limit": self.hard_limit, "window": self.force_window},
                    "watchdog": {"level": wd["level"], "message": wd["message"],
                                 "age": None if wd["t"] is None else round(now - wd["t"], 3)},
                    "camera": None if frame is None else {"seq": frame.seq, "width": frame.width,
@@ -171,6 +170,9 @@ class PageState:
                            "age": None if self.twist["t"] is None else round(now - self.twist["t"], 3)},
                    "food_choice": self.food_choice,
                    "events": [{"t": t, "text": text} for t, text in self.events]}
+        # (the plot's points outside the lock: the node's writers wait on it)
+        out["force"]["t"] = [round(t - now, 3) for t, _ in forces]
+        out["force"]["f"] = [round(f, 4) for _, f in forces]
         return out
 
 
