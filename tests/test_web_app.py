@@ -35,8 +35,8 @@ from rosproc import ROOT, host_stall, process
 
 pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
 
-# The tests on the graph are marked web_app: `make test-web` runs them; `make test` leaves them out until
-# they hold on two loaded cores (the graph's streams stall there and end feeds before what is tested).
+# The tests on the graph are marked web_app: part of `make test`, alone with `make test-web` (left out until
+# session 20: the server read a STOP up to 1.5 s late on two loaded cores; its thread is under SCHED_FIFO since).
 # (their timeout covers the graph's start in the first one's setup: 70-180 s on two contended cores)
 web_app = pytest.mark.web_app
 long_timeout = pytest.mark.timeout(1200)
@@ -424,7 +424,9 @@ def test_the_token_the_commands_and_the_origin_are_checked(tmp_path):
             "--ros-args", "-p", f"port:={port}", "-p", "token:=s3cret"]
     base = f"http://127.0.0.1:{port}"
     with process(argv, env=env):
-        end = time.monotonic() + 30.0
+        # (alone it serves in a few seconds; under `make test-web` the module's graph still runs beside it, and a
+        # start there once took over 30 s)
+        end = time.monotonic() + 120.0
         while True:
             try:
                 urllib.request.urlopen(base + "/?token=s3cret", timeout=2)
