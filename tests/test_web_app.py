@@ -261,17 +261,44 @@ def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
         ctx.close()
 
 
+def wait_transfer(page, twists: TwistLog, timeout: float) -> bool:
+    """True once the arm has moved 0.2-3 s into a transfer (the coordinator's execute stage), judged every 50 ms
+    from this process's own /cmd_twist log and /feed feedback; False when the feed ends first (the page's state
+    is read once a second for that: read through the browser's driver, its states came seconds apart on two
+    loaded cores, and a predicate on them missed a whole transfer)."""
+    end, look = time.monotonic() + timeout, 0.0
+    while time.monotonic() < end:
+        if twists.stage == "execute" and 0.2 < twists.moving_for() < 3.0:
+            return True
+        if time.monotonic() >= look:
+            s = state(page)
+            if s is not None and not s["feed"]["active"]:
+                return False
+            look = time.monotonic() + 1.0
+        time.sleep(0.05)
+    raise AssertionError(f"a transfer: not within {timeout:g} s; last state {json.dumps(state(page))[:1500]}")
+
+
 def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attempts: int = 3,
                on_start=None) -> dict:
-    """Click ``button`` (start / next bite) and wait until ``predicate(state)``; a feed that a stalled
-    stream ended first (rosproc.host_stall: the host did not run the graph) is started again, counted
-    and said; any other end fails."""
+    """Click ``button`` (start / next bite) and wait until ``predicate(state)`` (None: until a transfer is under
+    way, :func:`wait_transfer`); a feed that a stalled stream ended first (rosproc.host_stall: the host did not
+    run the graph) is started again, counted and said; any other end fails."""
     for attempt in range(attempts):
         # (the buttons never navigate: no wait for one, which timed out at 30 s once on a starved renderer)
         page.click(button, no_wait_after=True, timeout=90000)
         wait_state(page, lambda s: s["feed"]["active"], 15.0, "the feed started")
         if on_start is not None:
             on_start()
+        if predicate is None:
+            if wait_transfer(page, twists, BITE_TIMEOUT):
+                return {}
+            s = state(page)
+            if not host_stall(s["feed"]["message"]) or attempt == attempts - 1:
+                raise AssertionError(f"{what}: the feed ended first: {s['feed']}")
+            print(f"{what}: the host stalled the graph ({s['feed']['message']}); again ({attempt + 2} of {attempts})")
+            twists.sim_reset()
+            continue
         hit: list = []  # (the predicate may read the time, e.g. TwistLog.moving: judged once per state)
 
         def done(s, hit=hit) -> bool:
@@ -319,16 +346,14 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
         # the second transfer: STOP while the arm moves, in the first seconds of its motion, by the coordinator's
         # own feedback (a press judged by the page's stage came with the fork at the goal or backing out: the
         # page's stage lagged the motion by seconds on two loaded cores)
-        def moving(s) -> bool:
-            return s["feed"]["active"] and twists.stage == "execute" and 0.2 < twists.moving_for() < 3.0
         under_way = False  # (a transfer just started from the page)
         for attempt in range(3):
-            if not under_way:
-                s = wait_state(page, lambda s: moving(s) or not s["feed"]["active"], BITE_TIMEOUT, "a transfer")
-            if not under_way and not moving(s):  # (the feed ended: a stall, or the food gone) one more bite
+            # (the feed ended first: a stall, or the food gone) one more bite
+            if not under_way and not wait_transfer(page, twists, BITE_TIMEOUT):
+                s = state(page)
                 print(f"the transfer did not come ({s['feed']['message']}): one more bite")
                 twists.sim_reset()
-                feed_until(page, twists, "#next", moving, "a transfer under way")
+                feed_until(page, twists, "#next", None, "a transfer under way")
             page.click("#stop", no_wait_after=True)
             t_press = page.evaluate("window.bite.stopAt") / 1000.0
             time.sleep(1.5)
@@ -342,7 +367,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
             page.click("#reset", no_wait_after=True, timeout=90000)
             wait_state(page, lambda s: s["watchdog"]["level"] in ("OK", "WARN"), 10.0, "the watchdog reset")
             twists.sim_reset()
-            feed_until(page, twists, "#next", moving, "a transfer under way")
+            feed_until(page, twists, "#next", None, "a transfer under way")
             under_way = True
         assert any(v >= 0.003 for v in before), "the arm was not moving at the press in 3 tries: the stop is not timed"
         assert after, "no /cmd_twist stamped after the press reached this test (the stop cannot be timed)"
@@ -384,8 +409,7 @@ def test_a_page_that_closes_mid_transfer_stops_the_arm(web_graph):
     ctx, page = open_page(web_graph)
     closed = False
     try:
-        feed_until(page, twists, "#next", lambda s: s["feed"]["active"] and s["feed"]["stage"] == "execute"
-                   and twists.moving(), "a transfer under way")
+        feed_until(page, twists, "#next", None, "a transfer under way")
         t_close = time.time()
         ctx.close()  # (Chromium took 1.3 s to close a context on two loaded cores: the socket closes within it)
         t_closed = time.time()
