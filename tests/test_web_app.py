@@ -294,21 +294,17 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
             if wait_transfer(page, twists, BITE_TIMEOUT):
                 return {}
             s = state(page)
-            if not host_stall(s["feed"]["message"]) or attempt == attempts - 1:
-                raise AssertionError(f"{what}: the feed ended first: {s['feed']}")
-            print(f"{what}: the host stalled the graph ({s['feed']['message']}); again ({attempt + 2} of {attempts})")
-            twists.sim_reset()
-            continue
-        hit: list = []  # (the predicate may read the time, e.g. TwistLog.moving: judged once per state)
+        else:
+            hit: list = []  # (the predicate may read the time, e.g. TwistLog.moving: judged once per state)
 
-        def done(s, hit=hit) -> bool:
-            if predicate(s):
-                hit.append(s)
-                return True
-            return not s["feed"]["active"]
-        s = wait_state(page, done, BITE_TIMEOUT, what)
-        if hit:
-            return hit[0]
+            def done(s, hit=hit) -> bool:
+                if predicate(s):
+                    hit.append(s)
+                    return True
+                return not s["feed"]["active"]
+            s = wait_state(page, done, BITE_TIMEOUT, what)
+            if hit:
+                return hit[0]
         if not host_stall(s["feed"]["message"]) or attempt == attempts - 1:
             raise AssertionError(f"{what}: the feed ended first: {s['feed']}")
         print(f"{what}: the host stalled the graph ({s['feed']['message']}); again ({attempt + 2} of {attempts})")
