@@ -63,7 +63,7 @@ lint: setup
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
-	$(ENV) && python -m pytest -m "not feeding_demo and not realtime" $(PYTEST_DIRS)
+	$(ENV) && python -m pytest -m "not feeding_demo and not web_app and not realtime" $(PYTEST_DIRS)
 
 # The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 5 min): both
 # profiles of the streams' timeouts, bringup's (part of `make test`) and the nodes' 50 ms defaults.
@@ -95,7 +95,7 @@ test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
 	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
-	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not feeding_demo and not realtime" $(PYTEST_DIRS)
+	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not feeding_demo and not web_app and not realtime" $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)
