@@ -98,7 +98,7 @@ def feeding_graph(tmp_path_factory):
 
     def new_graph():
         return Graph(None, exclude=["web_app"], overrides=overrides,
-                     log_dir=str(tmp_path_factory.mktemp("feeding_logs")), kill_with_parent=False)
+                     log_dir=str(tmp_path_factory.mktemp("feeding_logs")))  # (they end with this process)
     graph = new_graph()
     rclpy.init()
     watcher = None

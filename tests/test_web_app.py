@@ -148,7 +148,7 @@ def web_graph(tmp_path_factory):
                  "food_perception": {"active": False, "passive_window": 1.5}}
     shots = tmp_path_factory.mktemp("web_app_screens")
     logs = tmp_path_factory.mktemp("web_app_logs")
-    graph = Graph(None, overrides=overrides, log_dir=str(logs), kill_with_parent=False)
+    graph = Graph(None, overrides=overrides, log_dir=str(logs))  # (the nodes end with this process however it ends)
     rclpy.init()
     twists = pw = browser = None
     try:

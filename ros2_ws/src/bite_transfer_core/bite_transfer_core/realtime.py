@@ -5,8 +5,13 @@ priority 50; libfranka needs a real-time kernel).  Here the whole graph shares t
 the normal policy a process that wakes every 2 ms waited up to 40-60 ms for a core with the graph
 running (even at nice -5); under SCHED_FIFO at most 6 ms (p99 0.3 ms late), measured with a 2 ms
 sleeper on the development machine.  Threads started after the call (DDS's, the executor's)
-inherit the policy; the kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) keeps
-a runaway process from locking the machine.
+inherit the policy.  The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) leaves
+the rest of the machine 5 %, which on two cores with a graph starting is not enough: a fresh
+clone's suite had two SCHED_FIFO 35 nodes (their executor and DDS's asynchronous writer thread,
+90 % of a core each) starve everything below them for minutes.  :func:`guard_runaway` (every
+node's ``main()`` installs it) sets RLIMIT_RTTIME: a real-time thread that runs ``soft`` s of CPU
+without once blocking makes the kernel send SIGXCPU, and the whole process goes back to the
+normal policy, said in the log; past ``hard`` s (the handler never ran) the kernel kills it.
 
     chrt -f 40 bite-transfer run bite_transfer_control watchdog      # the same from a shell
 """
@@ -14,8 +19,14 @@ a runaway process from locking the machine.
 from __future__ import annotations
 
 import os
+import resource
+import signal
+import time
+from collections.abc import Callable
 
 FALLBACK_NICE = -5
+RUNAWAY_SOFT = 2.0  # [s] of CPU under SCHED_FIFO without blocking: SIGXCPU, the process demoted
+RUNAWAY_HARD = 6.0  # [s] the same, the demotion never ran: the kernel's SIGKILL
 
 
 def set_fifo(priority: int) -> str:
@@ -59,3 +70,28 @@ def policy() -> str:
     if p == os.SCHED_FIFO:
         return f"SCHED_FIFO {os.sched_getparam(0).sched_priority}"
     return f"SCHED_OTHER nice {os.nice(0)}"
+
+
+def guard_runaway(soft: float = RUNAWAY_SOFT, hard: float = RUNAWAY_HARD,
+                  report: Callable[[str], None] | None = None) -> bool:
+    """Install the runaway guard (module docstring): RLIMIT_RTTIME ``soft``/``hard`` [s] and a
+    SIGXCPU handler that puts every thread of the process under the normal policy and calls
+    ``report`` with what happened.  From the main thread (Python's signal handlers run there).
+    Returns whether the limit is set (not where the platform or the hard limit forbids it)."""
+    if not 0.0 < soft <= hard:
+        raise ValueError(f"the runaway limits must be 0 < soft <= hard, got {soft}, {hard}")
+
+    def demote(_signum, _frame) -> None:
+        was = policy()
+        set_normal(all_threads=True)
+        if report is not None:
+            report(f"a real-time thread ran {soft:g} s of CPU without blocking (a runaway): every thread "
+                   f"of this process now runs under the normal policy (was {was})")
+
+    try:
+        signal.signal(signal.SIGXCPU, demote)
+        time.sleep(0.001)  # the calling thread's count starts from a sleep, not from its import
+        resource.setrlimit(resource.RLIMIT_RTTIME, (int(soft * 1e6), int(hard * 1e6)))
+    except (AttributeError, ValueError, OSError):
+        return False
+    return True

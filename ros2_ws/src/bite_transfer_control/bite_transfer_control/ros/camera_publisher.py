@@ -55,7 +55,7 @@ def camera_main(conn, camera, priority: int = 0) -> None:
     normal policy, or SCHED_FIFO ``priority`` (a camera driver's thread, below the physics and the
     control loops, so that the frames the mouth tracker needs come on time on a loaded machine)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; the pipe's end ends us
-    from bite_transfer_core.realtime import set_fifo, set_normal
+    from bite_transfer_core.realtime import guard_runaway, set_fifo, set_normal
 
     set_normal()  # a 25 ms render must not preempt the physics or a real-time control loop
     if priority:
@@ -78,6 +78,7 @@ def camera_main(conn, camera, priority: int = 0) -> None:
         renderer = SceneRenderer(camera)
         h, w = camera.height, camera.width
         conn.send(("ready", None))
+        guard_runaway(report=node.get_logger().error)  # (the renderer loaded: a spin from here on)
         while True:
             try:
                 item = conn.recv()

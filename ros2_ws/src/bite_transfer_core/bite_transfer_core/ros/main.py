@@ -14,6 +14,8 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
+from bite_transfer_core.realtime import guard_runaway
+
 EXIT_INVALID_PARAMETER = 2
 
 
@@ -82,6 +84,7 @@ def run_node(make_node: Callable[[], object], node_name: str, config_yaml: Calla
         # collector's reach, a full collection no longer walks it (tens of ms, a stalled loop)
         gc.collect()
         gc.freeze()
+        guard_runaway(report=node.get_logger().error)  # a spinning real-time thread: demoted, said
         executor = make_executor()
         executor.add_node(node)
         try:
