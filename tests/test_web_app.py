@@ -262,14 +262,14 @@ def test_the_page_shows_the_camera_and_the_watchdog_and_passes_axe(web_graph):
 
 
 def wait_transfer(page, twists: TwistLog, timeout: float) -> bool:
-    """True once the arm has moved 0.2-3 s into a transfer (the coordinator's execute stage), judged every 50 ms
+    """True once the arm has moved 0.2 s into a transfer (the coordinator's execute stage), judged every 50 ms
     from this process's own /cmd_twist log and /feed feedback; False when the feed ends first (the page's state
     is read once a second for that: read through the browser's driver, its states came seconds apart on two
     loaded cores, and a predicate on them missed a whole transfer)."""
     end, look = time.monotonic() + timeout, 0.0
     while time.monotonic() < end:
-        if twists.stage == "execute" and 0.2 < twists.moving_for() < 3.0:
-            return True
+        if twists.stage == "execute" and twists.moving_for() > 0.2:  # (no upper bound: this process may have
+            return True  # slept through the first seconds of the motion on two loaded cores, and missed them)
         if time.monotonic() >= look:
             s = state(page)
             if s is not None and not s["feed"]["active"]:
@@ -316,6 +316,7 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
 @long_timeout
 def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
     twists, shots = web_graph["twists"], web_graph["shots"]
+    reset_watchdog(web_graph)  # (a try before this one may have left its STOP latched)
     ctx, page = open_page(web_graph)
     try:
         page.fill("#max-bites", "2")
@@ -401,37 +402,96 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
 @web_app
 @long_timeout
 def test_a_page_that_closes_mid_transfer_stops_the_arm(web_graph):
-    twists = web_graph["twists"]
+    """The page's context closed mid-transfer (its socket closes): the server notices (Chromium took 0.4-2.4 s
+    to close a context on two loaded cores, and once noticed its socket 1.7 s after the close returned: within
+    disconnect_timeout as a silence, if not sooner), and the arm stops within 0.5 s of that."""
+    page_gone_stops_the_arm(web_graph, "close", lambda ctx, page: ctx.close())
+
+
+@web_app
+@long_timeout
+def test_a_page_that_hangs_mid_transfer_stops_the_arm(web_graph):
+    """The page's JavaScript paused mid-transfer (the debugger: a hung or frozen tab, a phone off the network;
+    its socket stays open and no heartbeat comes): the server counts it gone after disconnect_timeout (2 s)
+    and the arm stops; resumed, the page reconnects by itself."""
+    cdp = {}
+
+    def hang(ctx, page) -> None:
+        cdp["session"] = s = ctx.new_cdp_session(page)
+        s.send("Debugger.enable")
+        s.send("Debugger.pause")
+
+    def resume(page) -> None:
+        cdp["session"].send("Debugger.resume")
+        end = time.monotonic() + 30.0
+        while page.inner_text("#connection") != "connected":
+            assert time.monotonic() < end, f"the page did not reconnect: {page.inner_text('#connection')!r}"
+            time.sleep(0.2)
+    page_gone_stops_the_arm(web_graph, "hang", hang, resume)
+
+
+DISCONNECT_TIMEOUT = 2.0  # [s] web_app's disconnect_timeout default (config/web_app.yaml)
+DISCONNECTED = "the page that started the feed disconnected"
+
+
+def log_stamp(path, text: str, after: float) -> float | None:
+    """The stamp [s, wall clock] of the first line of a node's log that holds ``text``, stamped after ``after``."""
+    for line in open(path, errors="replace"):
+        m = re.match(r"\[\w+\] \[(\d+\.\d+)\]", line)
+        if m and text in line and float(m.group(1)) > after:
+            return float(m.group(1))
+    return None
+
+
+def page_gone_stops_the_arm(web_graph, how: str, go, come_back=None) -> None:
+    """A transfer from a page, then ``go(ctx, page)``: the web_app says the page disconnected within
+    disconnect_timeout + 0.5 s of it, and the arm is still from 0.5 s after that on."""
+    twists, log = web_graph["twists"], web_graph["logs"] / "web_app.log"
+    reset_watchdog(web_graph)
     ctx, page = open_page(web_graph)
     closed = False
     try:
         feed_until(page, twists, "#next", None, "a transfer under way")
-        t_close = time.time()
-        ctx.close()  # (Chromium took 1.3 s to close a context on two loaded cores: the socket closes within it)
-        t_closed = time.time()
-        closed = True
-        time.sleep(2.0)
-        after = sorted(twists.since(t_close))
-        assert after and after[-1][1] < 1e-9, "the arm still moves 2 s after the page closed"
+        t_go = time.time()
+        go(ctx, page)
+        t_gone = time.time()
+        closed = how == "close"
+        end = time.monotonic() + DISCONNECT_TIMEOUT + 5.0
+        while (noticed := log_stamp(log, DISCONNECTED, t_go)) is None and time.monotonic() < end:
+            time.sleep(0.1)
+        assert noticed is not None, f"{how}: the web_app did not say the page went away ({DISCONNECT_TIMEOUT + 5:g} s)"
+        time.sleep(max(0.0, noticed + 1.5 - time.time()))
+        after = sorted(twists.since(t_go))
+        moving = [(t, v) for t, v in after if v >= 1e-9]
+        assert after and after[-1][1] < 1e-9, (f"{how}: the arm still moves 1.5 s after the web_app noticed; moving "
+                                               f"twists [s after it, m/s]: "
+                                               f"{[(round(t - noticed, 3), round(v, 4)) for t, v in moving[-5:]]}")
         # the stop: the first stamp from which every /cmd_twist is zero (a zero of the motion itself before it,
         # e.g. the admittance's zero twist when the F/T stream lapses for 20 ms, is not the stop)
-        moving_twists = [t for t, v in after if v >= 1e-9]
-        zero = next(t for t, v in after if v < 1e-9 and (not moving_twists or t > moving_twists[-1]))
-        print(f"disconnect: /cmd_twist zero from {(zero - t_closed) * 1e3:.0f} ms after the page was closed on "
-              f"(closing it took {(t_closed - t_close) * 1e3:.0f} ms; {len(moving_twists)} moving twists after "
-              f"the close began)")
-        assert zero - t_closed < 1.0, "the arm did not stop within 1 s of the page going away"
+        zero = next(t for t, v in after if v < 1e-9 and (not moving or t > moving[-1][0]))
+        print(f"{how}: the web_app noticed {(noticed - t_gone) * 1e3:.0f} ms after the page was gone ({how} took "
+              f"{(t_gone - t_go) * 1e3:.0f} ms); /cmd_twist zero from {(zero - noticed) * 1e3:.0f} ms after that")
+        assert noticed - t_gone < DISCONNECT_TIMEOUT + 0.5, f"{how}: noticed {noticed - t_gone:.2f} s after"
+        assert zero - noticed < 0.5, f"{how}: the arm stopped {zero - noticed:.2f} s after the web_app noticed"
+        if come_back is not None:
+            come_back(page)
     finally:
         if not closed:
             ctx.close()
-        req = urllib.request.Request(web_graph["url"] + "api/command", data=b'{"type": "reset"}', method="POST")
-        for _ in range(20):  # the feed may still be backing out of the cancel: reset once the cause is gone
-            try:
-                if json.load(urllib.request.urlopen(req, timeout=5))["ok"]:
-                    break
-            except urllib.error.HTTPError:
-                pass
-            time.sleep(1.0)
+        reset_watchdog(web_graph)
+
+
+def reset_watchdog(web_graph) -> None:
+    """Clear the watchdog's latched faults through the web_app (an e-stop of this or an earlier try: a rerun starts
+    clean); the feed may still be backing out of a cancel, so again once a second until the cause is gone (20 s)."""
+    req = urllib.request.Request(web_graph["url"] + "api/command", data=b'{"type": "reset"}', method="POST")
+    for _ in range(20):
+        try:
+            if json.load(urllib.request.urlopen(req, timeout=5))["ok"]:
+                return
+        except urllib.error.HTTPError:
+            pass
+        time.sleep(1.0)
 
 
 def test_the_token_the_commands_and_the_origin_are_checked(tmp_path):

@@ -154,3 +154,40 @@ def test_the_server_s_thread_alone_runs_at_its_priority():
         assert os.sched_getscheduler(0) == os.SCHED_OTHER  # (the process's other threads keep their policy)
     finally:
         server.stop()
+
+
+def test_a_silent_socket_counts_as_gone_and_one_with_the_heartbeat_stays():
+    """disconnect_timeout: the server closes a socket that sent nothing (not even the page's ``alive``) for that
+    long, as if the page had closed it (a phone off the network closes nothing); the heartbeat keeps one open."""
+    import time
+
+    import websockets.sync.client as wsc
+    from bite_transfer_bringup.web.server import ALIVE, ServerConfig, WebServer
+    from websockets.exceptions import ConnectionClosed
+
+    said: list[str] = []
+    server = WebServer(PageState(0.25, 3.0), None, ServerConfig(port=0, disconnect_timeout=0.5), log=said.append)
+    port = server.start()
+    try:
+        with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:  # the heartbeat: 1.5 s open
+            end, states = time.monotonic() + 1.5, 0
+            while time.monotonic() < end:
+                ws.send(ALIVE)  # every 0.1 s, the states read in between
+                beat = time.monotonic() + 0.1
+                while (left := beat - time.monotonic()) > 0:
+                    try:
+                        states += json.loads(ws.recv(timeout=left))["type"] == "state"
+                    except TimeoutError:
+                        break
+            assert states >= 10 and not said, (states, said)  # (10 states a second)
+        with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:  # silent: closed after 0.5 s
+            t0 = time.monotonic()
+            with pytest.raises(ConnectionClosed) as closed:
+                while time.monotonic() - t0 < 5.0:
+                    ws.recv(timeout=5.0)
+            gone = time.monotonic() - t0
+            assert 0.45 < gone < 1.5, gone
+            assert closed.value.rcvd is not None and closed.value.rcvd.code == 1001
+            assert said == ["a page sent nothing for 0.5 s (no heartbeat): it counts as gone"], said
+    finally:
+        server.stop()

@@ -93,7 +93,7 @@ class WebApp(Node):
         self._set_food = self.create_client(SetFood, v["food_service"]) if v["food_service"] else None
         self.create_timer(1.0, self._check_food_service)
         cfg = ServerConfig(v["host"], v["port"], v["token"], v["stop_on_disconnect"], v["update_rate"],
-                           v["camera_rate"], v["server_priority"])
+                           v["camera_rate"], v["server_priority"], v["disconnect_timeout"])
         self.server = WebServer(self.state, self, cfg, log=self.get_logger().warning)
         self.port = port = self.server.start()  # ValueError: the address is taken or not this machine's
         if not wp.loopback(v["host"]) and not v["token"]:

@@ -11,7 +11,10 @@ WebSocket must come from the page's own origin.  ``actions.on_command(Command) -
 is the node's; it runs in a worker thread, so a slow service never blocks the stream.  A stop is
 sent at once from the event loop (``actions.send_stop()``: it never blocks), and only the wait
 for its answer (``actions.finish_stop(sent) -> (ok, message)``) goes to a worker thread.  When the
-socket that started a feed closes and ``stop_on_disconnect`` is on, the node gets a ``stop``.
+socket that started a feed closes and ``stop_on_disconnect`` is on, the node gets a ``stop``.  A
+socket counts as closed, and is closed, when nothing came over it for ``disconnect_timeout`` s: the
+page sends ``alive`` (a bare text message, not a command) every 0.25 s, so a page that goes away
+without closing anything (a phone off the network, a frozen tab) stops the feed it started too.
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ class ServerConfig:
     update_rate: float = 10.0  # [Hz] snapshots per socket
     camera_rate: float = 5.0  # [Hz] camera frames per socket at most
     priority: int = 0  # SCHED_FIFO priority of the server's thread (0: the process's own policy)
+    disconnect_timeout: float = 2.0  # [s] a socket silent this long is closed (the page's heartbeat: ALIVE)
+
+
+ALIVE = "alive"  # the page's heartbeat message (app.js, every 0.25 s)
 
 
 def make_app(state: PageState, actions, config: ServerConfig, log=print):
@@ -131,7 +138,13 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
         task = asyncio.create_task(sender())
         try:
             while True:
-                text = await ws.receive_text()
+                try:
+                    text = await asyncio.wait_for(ws.receive_text(), config.disconnect_timeout)
+                except TimeoutError:
+                    log(f"a page sent nothing for {config.disconnect_timeout:g} s (no heartbeat): it counts as gone")
+                    break
+                if text == ALIVE:
+                    continue
                 if len(text) > MAX_COMMAND_BYTES:
                     reply = {"ok": False, "message": "command: too long"}
                 else:
@@ -148,6 +161,10 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
             stop.set()
             task.cancel()
             state.viewer(-1)
+            try:  # (gone already, or silent: a page that comes back reconnects)
+                await ws.close(code=1001)
+            except Exception:
+                pass
             if owners["feed"] is who:
                 owners["feed"] = None
                 if config.stop_on_disconnect and state.snapshot()["feed"]["active"]:
