@@ -22,6 +22,7 @@ import json
 import math
 import os
 import re
+import signal
 import socket
 import threading
 import time
@@ -30,6 +31,7 @@ import urllib.request
 from collections import deque
 
 import numpy as np
+import psutil
 import pytest
 from rosproc import ROOT, host_stall, process
 
@@ -410,27 +412,36 @@ def test_a_page_that_closes_mid_transfer_stops_the_arm(web_graph):
 
 @web_app
 @long_timeout
-def test_a_page_that_hangs_mid_transfer_stops_the_arm(web_graph):
-    """The page's JavaScript paused mid-transfer (the debugger: a hung or frozen tab, a phone off the network;
-    its socket stays open and no heartbeat comes): the server counts it gone after disconnect_timeout (2 s)
-    and the arm stops; resumed, the page reconnects by itself."""
-    cdp = {}
+def test_a_browser_that_stops_answering_mid_transfer_stops_the_arm(web_graph):
+    """Chromium's network service stopped mid-transfer (SIGSTOP: a phone off the network, a device that died; the
+    socket is not closed and the server's pings go unanswered): the web_app counts the page gone after
+    disconnect_timeout (2 s) and the arm stops; let go on, the page reconnects by itself."""
+    stopped = []
 
-    def hang(ctx, page) -> None:
-        cdp["session"] = s = ctx.new_cdp_session(page)
-        s.send("Debugger.enable")
-        s.send("Debugger.pause")
+    def go(ctx, page) -> None:
+        me = psutil.Process()
+        stopped.extend(p for p in me.children(recursive=True)
+                       if "network.mojom.NetworkService" in " ".join(p.cmdline()))
+        assert stopped, "no network service process of Chromium's to stop"
+        for p in stopped:
+            p.send_signal(signal.SIGSTOP)
 
-    def resume(page) -> None:
-        cdp["session"].send("Debugger.resume")
+    def come_back(page) -> None:
+        for p in stopped:
+            p.send_signal(signal.SIGCONT)
+        stopped.clear()
         end = time.monotonic() + 30.0
         while page.inner_text("#connection") != "connected":
             assert time.monotonic() < end, f"the page did not reconnect: {page.inner_text('#connection')!r}"
             time.sleep(0.2)
-    page_gone_stops_the_arm(web_graph, "hang", hang, resume)
+    try:
+        page_gone_stops_the_arm(web_graph, "network stop", go, come_back)
+    finally:
+        for p in stopped:
+            p.send_signal(signal.SIGCONT)
 
 
-DISCONNECT_TIMEOUT = 2.0  # [s] web_app's disconnect_timeout default (config/web_app.yaml)
+DISCONNECT_TIMEOUT = 2.0 + 0.5  # [s] web_app's disconnect_timeout default and its ping interval (server.py)
 DISCONNECTED = "the page that started the feed disconnected"
 
 
@@ -445,7 +456,7 @@ def log_stamp(path, text: str, after: float) -> float | None:
 
 def page_gone_stops_the_arm(web_graph, how: str, go, come_back=None) -> None:
     """A transfer from a page, then ``go(ctx, page)``: the web_app says the page disconnected within
-    disconnect_timeout + 0.5 s of it, and the arm is still from 0.5 s after that on."""
+    disconnect_timeout + the ping interval + 0.5 s of it, and the arm is still from 0.5 s after that on."""
     twists, log = web_graph["twists"], web_graph["logs"] / "web_app.log"
     reset_watchdog(web_graph)
     ctx, page = open_page(web_graph)

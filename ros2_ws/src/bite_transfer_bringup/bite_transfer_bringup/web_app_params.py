@@ -54,8 +54,8 @@ SCHEMA: tuple[ParamDef, ...] = unique((
              constraint=f"at most {MAX_TOKEN} printable characters, no spaces", validator=_token),
     ParamDef("stop_on_disconnect", "bool", True, "when the page that started a feed disconnects mid-feed: the "
              "e-stop and a cancel"),
-    ParamDef("disconnect_timeout", "float", 2.0, "a page's socket silent this long counts as gone, as if it closed "
-             "(the page sends a heartbeat every 0.25 s; a phone that drops off the network or freezes the tab closes "
+    ParamDef("disconnect_timeout", "float", 2.0, "a page whose browser does not answer the server's WebSocket ping "
+             "(every 0.5 s) this long counts as gone, as if it had closed its socket (a phone off the network closes "
              "nothing): with stop_on_disconnect, the feed it started stops", "s", range=Range(0.5, 30.0)),
     ParamDef("food_service", "str", "/sim/set_food", "SetFood service that puts the food the page chooses on the "
              "fork (fake_hardware's); empty: none (a real arm: the page feeds what is on the fork)", read_only=True,

@@ -12,7 +12,7 @@ web_app:
     token: ""
     # when the page that started a feed disconnects mid-feed: the e-stop and a cancel
     stop_on_disconnect: true
-    # a page's socket silent this long counts as gone, as if it closed (the page sends a heartbeat every 0.25 s; a phone that drops off the network or freezes the tab closes nothing): with stop_on_disconnect, the feed it started stops [s]; in [0.5, 30]
+    # a page whose browser does not answer the server's WebSocket ping (every 0.5 s) this long counts as gone, as if it had closed its socket (a phone off the network closes nothing): with stop_on_disconnect, the feed it started stops [s]; in [0.5, 30]
     disconnect_timeout: 2.0
     # SetFood service that puts the food the page chooses on the fork (fake_hardware's); empty: none (a real arm: the page feeds what is on the fork); a service name or empty; read-only (set at start)
     food_service: "/sim/set_food"

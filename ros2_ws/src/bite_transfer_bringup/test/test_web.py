@@ -156,38 +156,47 @@ def test_the_server_s_thread_alone_runs_at_its_priority():
         server.stop()
 
 
-def test_a_silent_socket_counts_as_gone_and_one_with_the_heartbeat_stays():
-    """disconnect_timeout: the server closes a socket that sent nothing (not even the page's ``alive``) for that
-    long, as if the page had closed it (a phone off the network closes nothing); the heartbeat keeps one open."""
+def test_a_browser_that_stops_answering_the_pings_counts_as_gone():
+    """disconnect_timeout: the server pings every socket (PING_INTERVAL) and closes one whose peer leaves a ping
+    unanswered that long, as if it had closed (a phone off the network closes nothing); a client that answers
+    stays.  The silent peer is a raw TCP socket that did the WebSocket handshake and then reads nothing."""
+    import base64
+    import socket
     import time
 
     import websockets.sync.client as wsc
-    from bite_transfer_bringup.web.server import ALIVE, ServerConfig, WebServer
-    from websockets.exceptions import ConnectionClosed
+    from bite_transfer_bringup.web.server import PING_INTERVAL, ServerConfig, WebServer
 
     said: list[str] = []
     server = WebServer(PageState(0.25, 3.0), None, ServerConfig(port=0, disconnect_timeout=0.5), log=said.append)
     port = server.start()
     try:
-        with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:  # the heartbeat: 1.5 s open
-            end, states = time.monotonic() + 1.5, 0
+        with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:  # answers the pings (its own thread)
+            end, states = time.monotonic() + 2.0, 0
             while time.monotonic() < end:
-                ws.send(ALIVE)  # every 0.1 s, the states read in between
-                beat = time.monotonic() + 0.1
-                while (left := beat - time.monotonic()) > 0:
-                    try:
-                        states += json.loads(ws.recv(timeout=left))["type"] == "state"
-                    except TimeoutError:
-                        break
-            assert states >= 10 and not said, (states, said)  # (10 states a second)
-        with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:  # silent: closed after 0.5 s
+                states += json.loads(ws.recv(timeout=5.0))["type"] == "state"
+            assert states >= 15 and not said, (states, said)  # (10 states a second)
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
+            key = base64.b64encode(b"0123456789abcdef").decode()
+            raw.sendall((f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+                         f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n")
+                        .encode())
+            head = b""
+            while b"\r\n\r\n" not in head:
+                head += raw.recv(1024)
+            assert head.startswith(b"HTTP/1.1 101"), head[:200]
             t0 = time.monotonic()
-            with pytest.raises(ConnectionClosed) as closed:
-                while time.monotonic() - t0 < 5.0:
-                    ws.recv(timeout=5.0)
+            time.sleep(PING_INTERVAL + 0.5 + 1.0)  # silent: a ping, then its deadline
+            raw.settimeout(5.0)
+            data = b""
+            while chunk := raw.recv(65536):  # the states sent meanwhile, then the close frame and the end
+                data += chunk
             gone = time.monotonic() - t0
-            assert 0.45 < gone < 1.5, gone
-            assert closed.value.rcvd is not None and closed.value.rcvd.code == 1001
-            assert said == ["a page sent nothing for 0.5 s (no heartbeat): it counts as gone"], said
+            assert gone < 4.0 and b"keepalive ping timeout" in data, (gone, data[-100:])
+        end = time.monotonic() + 5.0
+        while not said and time.monotonic() < end:
+            time.sleep(0.05)
+        assert len(said) == 1 and said[0].startswith("a page's socket ended without a close from its browser"), said
+        assert "a ping unanswered for 0.5 s" in said[0]
     finally:
         server.stop()

@@ -198,6 +198,28 @@ def test_the_loop_reports_when_the_arm_is_told_to_stop_and_each_command_s_age():
         loop.stop()
 
 
+def test_the_stamps_follow_a_step_of_the_wall_clock(monkeypatch):
+    """The wall clock steps 13 s ahead of the monotonic one (a VM paused and resumed did this to a browser test
+    run: every stamp was then 13 s old and every command dropped as stale): the stamps follow, once, and a
+    command stamped by the stepped clock is obeyed."""
+    import bite_transfer_control.sim.loop as loop_module
+
+    loop, sink = make_loop(Rates())
+    loop.start()
+    try:
+        time.sleep(0.3)
+        assert abs(sink.ft_msgs[-1][0] - time.time()) < 0.05
+        step = 13.0
+        monkeypatch.setattr(loop_module.time, "time", lambda real=time.time: real() + step)
+        time.sleep(0.3)
+        assert loop.counters.clock_steps == 1
+        assert abs(sink.ft_msgs[-1][0] - loop_module.time.time()) < 0.05  # on the stepped clock
+        assert loop.command([0.02, 0, 0, 0, 0, 0], loop_module.time.time(), "base") is None
+        assert loop.counters.dropped_stale == 0
+    finally:
+        loop.stop()
+
+
 def test_faster_than_real_time_with_the_clock():
     loop, sink = make_loop()
     loop.start()

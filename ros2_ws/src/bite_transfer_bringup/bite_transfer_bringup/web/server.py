@@ -12,9 +12,11 @@ is the node's; it runs in a worker thread, so a slow service never blocks the st
 sent at once from the event loop (``actions.send_stop()``: it never blocks), and only the wait
 for its answer (``actions.finish_stop(sent) -> (ok, message)``) goes to a worker thread.  When the
 socket that started a feed closes and ``stop_on_disconnect`` is on, the node gets a ``stop``.  A
-socket counts as closed, and is closed, when nothing came over it for ``disconnect_timeout`` s: the
-page sends ``alive`` (a bare text message, not a command) every 0.25 s, so a page that goes away
-without closing anything (a phone off the network, a frozen tab) stops the feed it started too.
+socket whose browser does not answer the server's WebSocket ping (every PING_INTERVAL s) within
+``disconnect_timeout`` s is closed as gone (uvicorn's keepalive), so a browser that goes away
+without closing anything (a phone off the network, a device that died) stops the feed it started
+too.  The browser's network stack answers the pings, not the page's JavaScript: a page whose
+script is busy or starved for a while (a renderer on two loaded cores) is not taken for gone.
 """
 
 from __future__ import annotations
@@ -48,10 +50,10 @@ class ServerConfig:
     update_rate: float = 10.0  # [Hz] snapshots per socket
     camera_rate: float = 5.0  # [Hz] camera frames per socket at most
     priority: int = 0  # SCHED_FIFO priority of the server's thread (0: the process's own policy)
-    disconnect_timeout: float = 2.0  # [s] a socket silent this long is closed (the page's heartbeat: ALIVE)
+    disconnect_timeout: float = 2.0  # [s] a ping unanswered this long: the socket is closed as gone
 
 
-ALIVE = "alive"  # the page's heartbeat message (app.js, every 0.25 s)
+PING_INTERVAL = 0.5  # [s] the server's WebSocket pings to each page (a pong ends the wait for it)
 
 
 def make_app(state: PageState, actions, config: ServerConfig, log=print):
@@ -138,13 +140,7 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
         task = asyncio.create_task(sender())
         try:
             while True:
-                try:
-                    text = await asyncio.wait_for(ws.receive_text(), config.disconnect_timeout)
-                except TimeoutError:
-                    log(f"a page sent nothing for {config.disconnect_timeout:g} s (no heartbeat): it counts as gone")
-                    break
-                if text == ALIVE:
-                    continue
+                text = await ws.receive_text()
                 if len(text) > MAX_COMMAND_BYTES:
                     reply = {"ok": False, "message": "command: too long"}
                 else:
@@ -155,16 +151,16 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
                     reply = await run_command(obj, who) if obj is not None else {"ok": False,
                                                                                   "message": "command: not JSON"}
                 await ws.send_text(json.dumps({"type": "reply", **reply}))
-        except (WebSocketDisconnect, RuntimeError):
+        except WebSocketDisconnect as exc:
+            if exc.code not in (1000, 1001):  # (no close from the browser: uvicorn's keepalive ended it, or TCP did)
+                log(f"a page's socket ended without a close from its browser (code {exc.code}: a ping unanswered "
+                    f"for {config.disconnect_timeout:g} s, or the connection lost): it counts as gone")
+        except RuntimeError:
             pass
         finally:
             stop.set()
             task.cancel()
             state.viewer(-1)
-            try:  # (gone already, or silent: a page that comes back reconnects)
-                await ws.close(code=1001)
-            except Exception:
-                pass
             if owners["feed"] is who:
                 owners["feed"] = None
                 if config.stop_on_disconnect and state.snapshot()["feed"]["active"]:
@@ -187,6 +183,8 @@ class WebServer:
         app = make_app(state, actions, config, log)
         self._server = uvicorn.Server(uvicorn.Config(app, host=config.host, port=config.port, log_level="warning",
                                                      ws="websockets-sansio", ws_per_message_deflate=False,
+                                                     ws_ping_interval=PING_INTERVAL,
+                                                     ws_ping_timeout=config.disconnect_timeout,
                                                      lifespan="off", access_log=False))
         # (no per-message deflate: the frames are JPEG already and a state is a few kB on loopback or a LAN;
         # compressing them was 4 % of the node's samples, on the thread that reads a STOP)

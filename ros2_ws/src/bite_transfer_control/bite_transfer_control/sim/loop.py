@@ -5,7 +5,10 @@ steps it at a fixed rate, paced to real time (or faster), and hands every readin
   ``stamp = origin + k dt`` with origin 0 under ``use_sim_time`` (the sink also gets the
   ``/clock`` ticks) and the wall-clock time at start otherwise.  When the loop falls behind
   real time by more than ``MAX_LAG`` it re-anchors (origin moves by the lost time, counted
-  as an overrun) so that stamps stay on the wall clock.
+  as an overrun) so that stamps stay on the wall clock.  The loop is paced by the monotonic clock;
+  when the wall clock steps against it by more than ``MAX_LAG`` (NTP, a VM paused and resumed:
+  once here the wall clock moved 13 s, every stamp was then 13 s old and every command 13 s
+  ahead of the loop, dropped as stale), origin follows the step (counted as a clock step).
 * **Commands.** :meth:`SimLoop.command` (any thread) accepts a fork_tip twist (6,) with its
   stamp and frame.  A twist that is not finite, whose stamp is more than ``command_timeout``
   away from the loop's clock (stale, or from a clock that does not match), or in a frame
@@ -61,6 +64,7 @@ class Sink(Protocol):
 class Counters:
     steps: int = 0
     overruns: int = 0
+    clock_steps: int = 0  # the wall clock stepped against the monotonic one; the stamps followed
     commands: int = 0
     dropped_nan: int = 0
     dropped_stale: int = 0
@@ -103,6 +107,7 @@ class SimLoop:
         self._error: BaseException | None = None
         self.now = 0.0  # the stamp of the last step [s]
         self.origin = 0.0
+        self._wall_offset = 0.0  # [s] time.time() - time.monotonic() as the loop last saw it
         self.k = 0
         self._thread = threading.Thread(target=self._run, name="fake_hardware_physics", daemon=True)
 
@@ -189,6 +194,7 @@ class SimLoop:
         # the clock's origin and the pacing's start are one instant (else the stamps carry the gap)
         wall0 = time.monotonic()
         self.origin = 0.0 if r.use_sim_time else time.time()
+        self._wall_offset = time.time() - wall0  # the wall clock's lead on the monotonic one
         self.now = self.origin
         self._ready.set()
         try:
@@ -211,7 +217,14 @@ class SimLoop:
             self.world.close()
 
     def _pace(self, wall0: float, due: float) -> float:
-        lag = time.monotonic() - wall0 - due
+        mono = time.monotonic()
+        lag = mono - wall0 - due
+        if not self.rates.use_sim_time:
+            stepped = time.time() - mono - self._wall_offset
+            if abs(stepped) > MAX_LAG:  # the wall clock stepped: the stamps follow it
+                self.counters.clock_steps += 1
+                self._wall_offset += stepped
+                self.origin += stepped
         self.max_lag = max(self.max_lag, lag)
         if lag < 0:
             time.sleep(-lag)

@@ -7,7 +7,7 @@
   const q = token ? "?token=" + encodeURIComponent(token) : "";
   const stats = { states: 0, frames: 0, since: performance.now(), lastState: null, replies: [] };
   window.bite = stats;
-  let ws = null, overlay = {}, lastImage = null, lastStop = 0, backoff = 250, heartbeat = null;
+  let ws = null, overlay = {}, lastImage = null, lastStop = 0, backoff = 250;
 
   const PREF_STOPS = [[0, "high comfort"], [50, "comfort + efficiency (Table II)"], [100, "high efficiency"]];
   function prefLabel(v) {
@@ -17,15 +17,8 @@
   function connect() {
     ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws" + q);
     ws.binaryType = "blob";
-    ws.onopen = () => {
-      backoff = 250;
-      setConnection("connected", true);
-      // the heartbeat: a socket silent for the server's disconnect_timeout counts as gone (server.py)
-      const sock = ws;
-      heartbeat = setInterval(() => { if (sock.readyState === WebSocket.OPEN) sock.send("alive"); }, 250);
-    };
+    ws.onopen = () => { backoff = 250; setConnection("connected", true); };
     ws.onclose = () => {
-      clearInterval(heartbeat);
       setConnection("disconnected: reconnecting…", false);
       setTimeout(connect, backoff);
       backoff = Math.min(backoff * 2, 4000);
