@@ -459,6 +459,7 @@ def page_gone_stops_the_arm(web_graph, how: str, go, come_back=None) -> None:
     disconnect_timeout + the ping interval + 0.5 s of it, and the arm is still from 0.5 s after that on."""
     twists, log = web_graph["twists"], web_graph["logs"] / "web_app.log"
     reset_watchdog(web_graph)
+    twists.sim_reset()  # (the arm home and a whole carrot: the tests before may have eaten it)
     ctx, page = open_page(web_graph)
     closed = False
     try:
