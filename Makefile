@@ -63,7 +63,7 @@ lint: setup
 	$(ENV) && cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
 
 pytest: setup
-	$(ENV) && python -m pytest -m "not feeding_demo and not web_app and not realtime" $(PYTEST_DIRS)
+	$(ENV) && python -m pytest -m "not realtime" $(PYTEST_DIRS)
 
 # The control graph's system tests alone (issue 11: the whole graph under SCHED_FIFO, about 5 min): both
 # profiles of the streams' timeouts, bringup's (part of `make test`) and the nodes' 50 ms defaults.
@@ -81,13 +81,12 @@ test-perception: setup
 	$(ENV) && python -m pytest $(WS)/src/bite_transfer_perception/test $(ROOT)/tests/test_perception_nodes.py \
 	  $(ROOT)/tests/test_perception_graph.py
 
-# The feeding demo as a system test (issue 13: the whole graph feeds a carrot; about 4 min; left out of
-# `make test` until the mouth tracking behind the fork holds on two cores: see tests/test_feeding_graph.py).
+# The feeding demo as a system test alone (issue 13: the whole graph feeds a carrot; about 4 min; `make test`
+# runs it too).
 test-feeding: setup
 	$(ENV) && python -m pytest -m feeding_demo $(ROOT)/tests/test_feeding_graph.py
 
-# The web app in a real browser against the feeding graph (issue 16; about 6 min; left out of `make test`
-# until it holds on two loaded cores: see tests/test_web_app.py).
+# The web app in a real browser against the feeding graph alone (issue 16; about 4 min; `make test` runs it too).
 test-web: setup
 	$(ENV) && python -m pytest $(ROOT)/tests/test_web_app.py $(WS)/src/bite_transfer_bringup/test/test_web.py
 
@@ -95,7 +94,7 @@ test: setup
 	@echo "== ruff ==" && $(ENV) && ruff check $(ROOT)
 	@echo "== import-linter (layers, independence, no cycles: pyproject.toml) ==" && $(ENV) && \
 	  cd $(ROOT) && lint-imports --config $(ROOT)/pyproject.toml --no-cache --no-logo
-	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not feeding_demo and not web_app and not realtime" $(PYTEST_DIRS)
+	@echo "== pytest ==" && $(ENV) && python -m pytest -m "not realtime" $(PYTEST_DIRS)
 
 demo: setup
 	$(ENV) && bash $(ROOT)/scripts/demo.sh $(DEMO_OUT)
