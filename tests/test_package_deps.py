@@ -58,6 +58,7 @@ ROSDEP_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "starlette": "python3-starlette-pip",  # the web app's server (Debian's python3-starlette is older)
     "torch": "python3-torch-pip",
+    "websockets": "python3-websockets-pip",  # the web app's tests (Debian 12's 10.4 has no sync client)
     "uvicorn": "python3-uvicorn-pip",
     # ROS 2 packages: the key is the package name
     **{name: name for name in (

@@ -37,6 +37,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-playwright-pip</test_depend>
+  <test_depend>python3-websockets-pip</test_depend>   <!-- test_web.py: a WebSocket client (the keepalive test) -->
   <test_depend>trajectory_msgs</test_depend>   <!-- test_demo_record.py builds a BitePlan's joint trajectory -->
 
   <export>
