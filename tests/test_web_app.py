@@ -33,6 +33,9 @@ from collections import deque
 import numpy as np
 import psutil
 import pytest
+from bite_transfer_bringup import web_app_params
+from bite_transfer_bringup.web.server import PING_INTERVAL
+from bite_transfer_core.parameters import defaults
 from rosproc import ROOT, host_stall, process
 
 pytestmark = pytest.mark.ros_graph  # nodes as processes over DDS: a failure runs once more (conftest.py)
@@ -444,7 +447,8 @@ def test_a_browser_that_stops_answering_mid_transfer_stops_the_arm(web_graph):
             p.send_signal(signal.SIGCONT)
 
 
-DISCONNECT_TIMEOUT = 2.0 + 0.5  # [s] web_app's disconnect_timeout default and its ping interval (server.py)
+# [s] web_app's disconnect_timeout default and the server's ping interval: a page gone is found within their sum
+DISCONNECT_TIMEOUT = defaults(web_app_params.SCHEMA)["disconnect_timeout"] + PING_INTERVAL
 DISCONNECTED = "the page that started the feed disconnected"
 
 
