@@ -65,7 +65,7 @@ def pytest_runtest_makereport(item, call):
     report = outcome.get_result()
     if report.failed and item.get_closest_marker("ros_graph") is not None:
         crash = getattr(report.longrepr, "reprcrash", None)
-        _FAILED_ATTEMPTS.append((item.nodeid, report.when, crash.message.splitlines()[0][:200] if crash else ""))
+        _FAILED_ATTEMPTS.append((item.nodeid, report.when, crash.message.splitlines()[0][:600] if crash else ""))
     if report.failed:
         steal = _steal_since(getattr(item, "_steal_start", None))
         report.sections.append(("host", f"the hypervisor took (steal) {steal} from setup to this phase of the test"))

@@ -287,8 +287,19 @@ def wait_transfer(page, twists: TwistLog, timeout: float) -> bool:
     raise AssertionError(f"a transfer: not within {timeout:g} s; last state {json.dumps(state(page))[:1500]}")
 
 
+def ended(s: dict, logs) -> str:
+    """A feed's end for a failure's message: its status and message first, the page's last events, and what
+    web_app.log says of stops and pages gone (a cancel that none of them explains came from the graph)."""
+    said = []
+    if logs is not None:
+        with open(logs / "web_app.log", errors="replace") as f:
+            said = [ln.strip()[:240] for ln in f if re.search(r"disconnect|socket ended|STOP|cancel", ln)]
+    return (f"{s['feed']['status']}: {s['feed']['message']!r}; the page's events "
+            f"{[e['text'][:120] for e in s.get('events', [])][-4:]}; web_app.log: {said[-4:]}; {s['feed']}")
+
+
 def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attempts: int = 3,
-               on_start=None) -> dict:
+               on_start=None, logs=None) -> dict:
     """Click ``button`` (start / next bite) and wait until ``predicate(state)`` (None: until a transfer is under
     way, :func:`wait_transfer`); a feed that a stalled stream ended first (rosproc.host_stall: the host did not
     run the graph) is started again, counted and said; any other end fails."""
@@ -314,7 +325,7 @@ def feed_until(page, twists: TwistLog, button: str, predicate, what: str, attemp
             if hit:
                 return hit[0]
         if not host_stall(s["feed"]["message"]) or attempt == attempts - 1:
-            raise AssertionError(f"{what}: the feed ended first: {s['feed']}")
+            raise AssertionError(f"{what}: the feed ended first: {ended(s, logs)}")
         print(f"{what}: the host stalled the graph ({s['feed']['message']}); again ({attempt + 2} of {attempts})")
         twists.sim_reset()
     raise AssertionError(what)
@@ -337,7 +348,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
                 transfer_seen.append(True)
                 shot(page, shots / "2_transfer.png")
             return s["feed"]["bites"] >= 1
-        s = feed_until(page, twists, "#start", first_bite, "the first bite")
+        s = feed_until(page, twists, "#start", first_bite, "the first bite", logs=web_graph["logs"])
         assert any("a carrot of" in e["text"] for e in s["events"]), s["events"]
         assert page.inner_text("#bites") != "0"
         # (the planner, at nice 10 behind the loops, the camera and the browser, publishes /bite_plan after its
@@ -358,7 +369,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
                 s = state(page)
                 print(f"the transfer did not come ({s['feed']['message']}): one more bite")
                 twists.sim_reset()
-                feed_until(page, twists, "#next", None, "a transfer under way")
+                feed_until(page, twists, "#next", None, "a transfer under way", logs=web_graph["logs"])
             page.click("#stop", no_wait_after=True)
             t_press = page.evaluate("window.bite.stopAt") / 1000.0
             time.sleep(1.5)
@@ -372,7 +383,7 @@ def test_a_bite_from_the_page_then_stop_stops_the_arm_within_200_ms(web_graph):
             page.click("#reset", no_wait_after=True, timeout=90000)
             wait_state(page, lambda s: s["watchdog"]["level"] in ("OK", "WARN"), 10.0, "the watchdog reset")
             twists.sim_reset()
-            feed_until(page, twists, "#next", None, "a transfer under way")
+            feed_until(page, twists, "#next", None, "a transfer under way", logs=web_graph["logs"])
             under_way = True
         assert any(v >= 0.003 for v in before), "the arm was not moving at the press in 3 tries: the stop is not timed"
         assert after, "no /cmd_twist stamped after the press reached this test (the stop cannot be timed)"
@@ -470,7 +481,7 @@ def page_gone_stops_the_arm(web_graph, how: str, go, come_back=None) -> None:
     ctx, page = open_page(web_graph)
     closed = False
     try:
-        feed_until(page, twists, "#next", None, "a transfer under way")
+        feed_until(page, twists, "#next", None, "a transfer under way", logs=web_graph["logs"])
         t_go = time.time()
         go(ctx, page)
         t_gone = time.time()

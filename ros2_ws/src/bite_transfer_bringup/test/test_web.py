@@ -106,6 +106,25 @@ def test_a_feedback_after_its_goals_result_is_dropped():
     assert s.snapshot()["feed"]["active"] and s.snapshot()["feed"]["stage"] == "perceive"
 
 
+def test_a_page_gone_stops_the_feed_it_started_and_no_later_one():
+    """The CI run of 84b457d: a page closed at the end of one try was seen gone as the next page's feed
+    started, before that page was its owner, and the new feed was cancelled in its first perception."""
+    from bite_transfer_bringup.web.server import FeedOwner
+
+    state, owner, old, new = PageState(0.25, 3.0), FeedOwner(), object(), object()
+    owner.started(old, state.start_feed())
+    state.set_result("CANCELED", "canceled during plan", 0, 1e-5, 1e-5)  # the old page's feed ended
+    state.start_feed()  # the new page's start: the feed runs, its owner not said yet
+    assert not owner.gone(old, *state.feed_now())  # the old page's close, seen late: the new feed goes on
+    owner.started(new, state.feed_now()[0])
+    assert not owner.gone(object(), *state.feed_now())  # a page that only watched
+    assert owner.gone(new, *state.feed_now())  # its own page gone: stop
+    assert not owner.gone(new, *state.feed_now())  # (once)
+    owner.started(new, state.start_feed())
+    state.set_result("SUCCEEDED", "food gone", 2, 0.0, 1e-5)
+    assert not owner.gone(new, *state.feed_now())  # its feed is over: nothing to stop
+
+
 @pytest.mark.parametrize("host, ok", [("127.0.0.1", True), ("localhost", True), ("::1", True),
                                       ("0.0.0.0", False), ("192.168.1.5", False)])
 def test_loopback_is_told_apart(host, ok):

@@ -56,6 +56,32 @@ class ServerConfig:
 PING_INTERVAL = 0.5  # [s] the server's WebSocket pings to each page (a pong ends the wait for it)
 
 
+class FeedOwner:
+    """Which client started the feed that runs, and so whose going stops it: that feed only.  A page closed
+    just before another page (or its own reload) starts a feed may be seen gone seconds later (a close that
+    Chromium finished late, or the keepalive); its going must not stop the new feed, which it did not start
+    (seen: a feed cancelled in its first perception by the close of the page before)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._who: object = None
+        self._serial = 0
+
+    def started(self, who: object, serial: int) -> None:
+        """``who`` started the feed of serial ``serial`` (PageState.start_feed)."""
+        with self._lock:
+            self._who, self._serial = who, int(serial)
+
+    def gone(self, who: object, serial_now: int, active: bool) -> bool:
+        """``who`` went away while the feed of ``serial_now`` is ``active`` or not: whether to stop it."""
+        with self._lock:
+            if self._who is not who:
+                return False
+            mine = self._serial == serial_now
+            self._who = None
+            return mine and active
+
+
 def make_app(state: PageState, actions, config: ServerConfig, log=print):
     """The Starlette application."""
     from starlette.applications import Starlette
@@ -64,7 +90,7 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
     from starlette.staticfiles import StaticFiles
     from starlette.websockets import WebSocketDisconnect
 
-    owners: dict = {"feed": None}  # the socket that started the running feed
+    owner = FeedOwner()  # the client that started the running feed
 
     def authorised(request) -> bool:
         if not config.token:
@@ -81,8 +107,8 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
             ok, message = await asyncio.to_thread(actions.finish_stop, actions.send_stop())
         else:
             ok, message = await asyncio.to_thread(actions.on_command, cmd)
-        if ok and cmd.type in ("start", "next_bite"):
-            owners["feed"] = who
+        if ok and cmd.type in ("start", "next_bite"):  # (a start is refused while a feed runs: this is its serial)
+            owner.started(who, state.feed_now()[0])
         state.event(f"{cmd.type}: {'ok' if ok else 'refused'}: {message}")
         return {"ok": bool(ok), "message": message}
 
@@ -161,12 +187,10 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
             stop.set()
             task.cancel()
             state.viewer(-1)
-            if owners["feed"] is who:
-                owners["feed"] = None
-                if config.stop_on_disconnect and state.snapshot()["feed"]["active"]:
-                    log("the page that started the feed disconnected: stop (stop_on_disconnect)")
-                    ok, message = await asyncio.to_thread(actions.finish_stop, actions.send_stop())
-                    state.event(f"browser disconnected: stop: {message}")
+            if owner.gone(who, *state.feed_now()) and config.stop_on_disconnect:
+                log("the page that started the feed disconnected: stop (stop_on_disconnect)")
+                ok, message = await asyncio.to_thread(actions.finish_stop, actions.send_stop())
+                state.event(f"browser disconnected: stop: {message}")
 
     routes = [Route("/", page), Route("/api/state", api_state), Route("/api/command", api_command, methods=["POST"]),
               WebSocketRoute("/ws", socket), Mount("/static", StaticFiles(directory=STATIC), name="static")]

@@ -79,6 +79,7 @@ class PageState:
         self.food_choice = False  # whether the page may choose the food (a food service is there)
         self.viewers = 0  # pages connected (the node makes camera JPEGs only while one is)
         self._finished: deque = deque(maxlen=64)  # goal ids whose result came (their late feedback is stale)
+        self._serial = 0  # feeds started (start_feed): which feed runs, for the page that started it
 
     # ---- writers (the node)
     def add_force(self, t: float, magnitude: float) -> None:
@@ -103,10 +104,13 @@ class PageState:
             if stage == "back_out":  # a bite was taken (or tried) when the fork backs out
                 f["bites"] = max(f["bites"], int(bite_index))
 
-    def start_feed(self) -> None:
+    def start_feed(self) -> int:
+        """A feed was sent: its serial number (1, 2, ...)."""
         with self.lock:
+            self._serial += 1
             self.feed.update(active=True, stage="start", detail="goal sent", bite_index=0, bites=0,
                              status="", message="", initial_cm3=None)
+            return self._serial
 
     def set_result(self, status: str, message: str, bites: int, remaining: float, initial: float,
                    goal: bytes = b"") -> None:
@@ -148,6 +152,11 @@ class PageState:
             self.viewers = max(0, self.viewers + delta)
 
     # ---- readers (the server)
+    def feed_now(self) -> tuple[int, bool]:
+        """(the serial of the last feed started, whether a feed runs)."""
+        with self.lock:
+            return self._serial, bool(self.feed["active"])
+
     def latest_frame(self) -> Frame | None:
         with self.lock:
             return self.frame
