@@ -141,6 +141,20 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
        "(weighted methods) by the straight joint-space motion (the whole path first)", range=Range(0, 100_000)),
     _p("joint_shortcut_tolerance", "the joint-space shortcuts keep the path's cost g within (1 + this) times the "
        "shortcut path's", range=Range(0.0, 10.0, "[]")),
+    _p("refine_iterations", "comfort shapes the path (0 = the paper): moves of the chosen plan's inner waypoints "
+       "that lower g with the edge comfort weighed refine_comfort_gain times gamma_C (methods with gamma_C > 0; "
+       "the start and the goal stay)", range=Range(0, 100_000)),
+    _p("refine_comfort_gain", "the comfort refinement weighs the edge comfort this times gamma_C",
+       range=Range(0.0, 1000.0, "[]")),
+    _p("refine_step", "the comfort refinement first splits the path into edges of at most this (pose metric)", "m",
+       range=Range(0.001, 1.0, "[]")),
+    _p("refine_rotation", "sd of a comfort refinement move's rotation of the food poses", "rad",
+       range=Range(0.0, 1.0, "[]")),
+    _p("refine_translation", "sd of a comfort refinement move's offset", "m", range=Range(0.0, 0.05, "[]")),
+    _p("refine_window", "a comfort refinement move takes up to this many waypoints on either side along",
+       range=Range(0, 20)),
+    _p("refine_tolerance", "the comfort refinement keeps the path's g within (1 + this) times the smoothed path's "
+       "(and the plan the cheapest)", range=Range(0.0, 10.0, "[]")),
     _p("max_linear_speed", "trajectory timing: fork_tip speed bound", "m/s", range=POSITIVE),
     _p("max_angular_speed", "trajectory timing: fork_tip rotation speed bound", "rad/s", range=POSITIVE),
     _p("max_joint_speed", "trajectory timing: joint speed bound", "rad/s", range=POSITIVE),

@@ -143,6 +143,19 @@ class PlannerParams:
     # costs never change)
     joint_shortcut_iterations: int = 20
     joint_shortcut_tolerance: float = 0.1
+    # Comfort that shapes the path (issue 14 item 2; our departure, 0 iterations = the paper): the chosen
+    # plan's inner waypoints are moved by a local search that lowers g with the edge comfort weighed
+    # refine_comfort_gain times gamma_C (search/smoothing.comfort_refine), for the methods with gamma_C > 0.
+    # The start and the goal stay, so the goal comfort and efficiency do not change.
+    refine_iterations: int = 300
+    refine_comfort_gain: float = 10.0
+    refine_step: float = 0.025       # [m, pose metric] the path is split into edges of at most this first
+    refine_rotation: float = 0.08    # [rad] sd of a move's rotation of the food poses
+    refine_translation: float = 0.004  # [m] sd of a move's offset
+    refine_window: int = 2           # a move takes up to this many waypoints on either side along
+    # the refined path's g (the method's own, gain 1) stays within (1 + this) of the smoothed path's, and below
+    # the next plan's total less the goal terms (the plan stays the cheapest)
+    refine_tolerance: float = 0.1
     # Our departure (speed; False = the paper's search, every goal tree grown until connected or
     # abandoned): drop an open goal tree once its lower bound d(p_0, p_G) + goal terms (an edge costs
     # at least its d) is above the cheapest raw path found: it could not be chosen over that path.
@@ -169,7 +182,7 @@ class PlannerParams:
                     "mouth_height", "mouth_depth", "max_bites", "rrt_step", "rrt_knn",
                     "rrt_max_iterations", "rrt_goal_attempts", "rrt_timeout", "rrt_connect_steps", "edge_resolution",
                     "max_joint_step", "link_check_step", "max_linear_speed", "max_angular_speed",
-                    "max_joint_speed", "ray_centre_pitch"]
+                    "max_joint_speed", "ray_centre_pitch", "refine_step"]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
@@ -177,7 +190,9 @@ class PlannerParams:
                      "min_remaining_fraction", "min_inside_fraction", "rrt_quality_floor",
                      "rrt_sample_margin", "shortcut_iterations", "smooth_best", "clearance",
                      "joint_travel_weight", "joint_range_limit", "calm_slack", "goal_ik_pull",
-                     "joint_shortcut_iterations", "joint_shortcut_tolerance"]:
+                     "joint_shortcut_iterations", "joint_shortcut_tolerance", "refine_iterations",
+                     "refine_comfort_gain", "refine_rotation", "refine_translation", "refine_window",
+                     "refine_tolerance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

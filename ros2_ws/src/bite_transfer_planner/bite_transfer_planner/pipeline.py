@@ -29,7 +29,7 @@ from bite_transfer_planner.costs.model import WEIGHTED_METHODS, CostModel, Weigh
 from bite_transfer_planner.goals.fixed import fixed_distribution
 from bite_transfer_planner.goals.representatives import Goal, find_goals
 from bite_transfer_planner.scene import Scene
-from bite_transfer_planner.search.smoothing import edge_costs, joint_shortcut, shortcut
+from bite_transfer_planner.search.smoothing import comfort_refine, edge_costs, joint_shortcut, shortcut
 from bite_transfer_planner.search.timing import timing
 from bite_transfer_planner.search.tree import HBiRRT
 
@@ -260,6 +260,20 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
                                  raw.goal_index, poses, joints, costs)
         plans.sort(key=lambda p: p.total_cost)
+        if plans and params.refine_iterations and cost.uses_edge_comfort:  # (our departure: comfort shapes the path)
+            # (its g may grow by refine_tolerance, while its total stays below the next plan's and below the
+            # lower bound d(p_0, p_G) + goal terms of every goal the search dropped: the plan stays the cheapest)
+            best = plans[0]
+            cap = [p.total_cost for p in plans[1:2]] + [cost.distance(t_start, goalset.goals[k].T_mouth_food)
+                                                         + cost.goal_terms(goalset.goals[k]) for k in rrt.bounded]
+            budget = min([best.path_cost * (1.0 + params.refine_tolerance)]
+                         + [c - cost.goal_terms(goalset.goals[best.goal_index]) for c in cap])
+            poses, joints = comfort_refine(rrt.check, cost, rrt.comfort, best.food_poses, best.joints,
+                                           np.random.default_rng((seed, best.goal_index, 2)), params.refine_iterations,
+                                           params.refine_comfort_gain, params.refine_step, params.refine_rotation,
+                                           params.refine_translation, params.refine_window, budget, deadline)
+            plans[0] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[best.goal_index], best.goal_index,
+                                 poses, joints)
         timings["planning"] = time.perf_counter() - t_plan
         stats = {"iterations": rrt.iterations, "start_nodes": rrt.start.n,
                  # [s] from the request to the first raw path (the first goal tree connected), and from

@@ -115,6 +115,20 @@ planner:
     joint_shortcut_iterations: 20
     # the joint-space shortcuts keep the path's cost g within (1 + this) times the shortcut path's; in [0, 10]
     joint_shortcut_tolerance: 0.1
+    # comfort shapes the path (0 = the paper): moves of the chosen plan's inner waypoints that lower g with the edge comfort weighed refine_comfort_gain times gamma_C (methods with gamma_C > 0; the start and the goal stay); in [0, 100000]
+    refine_iterations: 300
+    # the comfort refinement weighs the edge comfort this times gamma_C; in [0, 1000]
+    refine_comfort_gain: 10.0
+    # the comfort refinement first splits the path into edges of at most this (pose metric) [m]; in [0.001, 1]
+    refine_step: 0.025
+    # sd of a comfort refinement move's rotation of the food poses [rad]; in [0, 1]
+    refine_rotation: 0.08
+    # sd of a comfort refinement move's offset [m]; in [0, 0.05]
+    refine_translation: 0.004
+    # a comfort refinement move takes up to this many waypoints on either side along; in [0, 20]
+    refine_window: 2
+    # the comfort refinement keeps the path's g within (1 + this) times the smoothed path's (and the plan the cheapest); in [0, 10]
+    refine_tolerance: 0.1
     # trajectory timing: fork_tip speed bound [m/s]; in (0, inf)
     max_linear_speed: 0.1
     # trajectory timing: fork_tip rotation speed bound [rad/s]; in (0, inf)

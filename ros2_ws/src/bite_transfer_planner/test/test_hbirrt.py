@@ -304,3 +304,35 @@ def test_calm_slack_takes_the_free_plan_when_it_is_far_cheaper(planner):
     assert free.plan.efficiency_cost < calm.plan.efficiency_cost - 0.3
     with pytest.raises(ValueError, match="calm_slack"):
         PlannerParams(calm_slack=-0.1)
+
+
+def test_the_comfort_refinement_lowers_j_c_along_the_motion_and_keeps_the_goal(planner):
+    # refine_iterations (300 by default, 0 = the paper): the chosen plan's inner waypoints move to lower g
+    # with the edge comfort weighed refine_comfort_gain times; the start, the goal and its costs stay, every
+    # edge stays valid, and J_C along the densified motion (evaluation.path_comfort) falls
+    from bite_transfer_planner.evaluation.path_comfort import path_comfort
+    from bite_transfer_planner.evaluation.trials import TABLE_II, build_trial_scene, make_trials
+
+    for trial in make_trials(5, 0)[::2]:  # evaluate trials 0, 2 and 4
+        out = {}
+        for n in (0, 300):
+            scene = build_trial_scene(trial, PlannerParams(refine_iterations=n))
+            r = planner.plan(scene, "ce", Weights(*TABLE_II), seed=trial.seed)
+            assert r.status is Status.SUCCESS, r.message
+            ok, why = verify_plan(scene, r.plan)
+            assert ok, why
+            cache = ComfortCache(scene)
+            out[n] = (r.plan, path_comfort(r.plan, cache)["comfort_length"])
+            cache.close()
+            scene.close()
+        (plain, j0), (refined, j1) = out[0], out[300]
+        print(f"trial {trial.index}: J_C along the motion {j0:.4f} -> {j1:.4f}, {len(plain.joints)} -> "
+              f"{len(refined.joints)} waypoints")
+        assert refined.goal_index == plain.goal_index
+        np.testing.assert_allclose(refined.food_poses[[0, -1]], plain.food_poses[[0, -1]], atol=1e-12)
+        np.testing.assert_allclose(refined.joints[[0, -1]], plain.joints[[0, -1]], atol=1e-12)
+        assert (refined.comfort_cost, refined.efficiency_cost) == (plain.comfort_cost, plain.efficiency_cost)
+        assert j1 < j0 - 0.001
+        assert float(np.ptp(refined.joints, axis=0).max()) <= PlannerParams().joint_range_limit + 1e-9
+    with pytest.raises(ValueError, match="refine_comfort_gain"):
+        PlannerParams(refine_comfort_gain=-1.0)

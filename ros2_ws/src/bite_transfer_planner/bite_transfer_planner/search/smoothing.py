@@ -1,11 +1,14 @@
-"""Shortcut smoothing of h-BiRRT paths under the method's cost g (Eqs. 5, 14)."""
+"""Shortcut smoothing of h-BiRRT paths under the method's cost g (Eqs. 5, 14), the joint-space
+shortcut and the comfort refinement (our departures, issue 14)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 
 import numpy as np
-from bite_transfer_core.transforms import interpolate_poses
+from bite_transfer_core.transforms import interpolate_poses, rotvec_to_matrix
 
 from bite_transfer_planner.costs.comfort import ComfortCache
 from bite_transfer_planner.costs.model import CostModel
@@ -123,3 +126,96 @@ def joint_shortcut(scene, check: MotionChecker, cost: CostModel, comfort, poses,
             costs[i:j] = cand_c
     return np.array(poses), np.array(joints), np.array(costs)
 
+
+
+def subdivide(check: MotionChecker, cost: CostModel, poses, joints, step: float):
+    """The path with every edge longer than ``step`` (the pose metric) split into equal pieces, each new
+    waypoint on the straight pose interpolation with its joints by MotionChecker.edge; an edge whose
+    pieces do not all pass stays whole.  Returns (poses, joints) as lists."""
+    out_t, out_q = [poses[0]], [joints[0]]
+    for k in range(len(poses) - 1):
+        n = max(1, int(math.ceil(cost.distance(poses[k], poses[k + 1]) / step - 1e-9)))
+        if n > 1:
+            mids = list(interpolate_poses(poses[k], poses[k + 1], np.arange(1, n) / n))
+            t_prev, q_prev, qs = poses[k], joints[k], []
+            for t in mids:
+                ok, q = check.edge(t_prev, q_prev, t)
+                if not ok:
+                    break
+                qs.append(q)
+                t_prev, q_prev = t, q
+            if len(qs) == len(mids) and check.edge(t_prev, q_prev, poses[k + 1], joints[k + 1])[0]:
+                out_t.extend(mids)
+                out_q.extend(qs)
+        out_t.append(poses[k + 1])
+        out_q.append(joints[k + 1])
+    return out_t, out_q
+
+
+def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints, rng: np.random.Generator,
+                   iterations: int, gain: float, step: float, rotation: float, translation: float, window: int,
+                   budget: float = math.inf, deadline: float = math.inf):
+    """Comfort refinement (our departure, issue 14 item 2; ``refine_iterations`` 0 = the paper): a local
+    search that moves a smoothed path's inner waypoints to lower its cost g with the edge comfort weighed
+    ``gain`` times gamma_C, sum d (1 + gain gamma_C J_C(mid)) (+ the joint term).  The path is first split
+    into edges of at most ``step`` (the pose metric); each iteration draws an inner waypoint and a stretch of
+    up to ``window`` waypoints on either side, turns their food poses by one random rotation (normal, sd
+    ``rotation`` [rad]) and moves them by one random offset (sd ``translation`` [m], in the mouth frame),
+    both tapering off toward the stretch's ends, re-solves their joints along the path (MotionChecker.edge,
+    with the links' C1 check and the joint step) and keeps the move when every edge passes, no joint's range
+    over the path grows past the cost model's ``range_limit``, the stretch's cost falls, and the path's g
+    under ``cost`` itself (gain 1) stays at most ``budget`` (the caller's: the plan stays the cheapest).  The start and
+    the goal never move (the goal comfort and efficiency stay what they were); stops at ``deadline``
+    (perf_counter).  Why: the search and the shortcut keep a path near the first one found, and with the
+    paper's weights the comfort part of g is about a third of it, so the arm's links sweep past the face as
+    much as distance only's (Table III: J_C along the motion 0.0446 vs 0.0423 on 60 trials before, 0.0386
+    after, docs/results/README.md).  Returns (poses, joints) as arrays; their edge costs under ``cost``
+    are the caller's."""
+    given = list(poses), list(joints)
+    poses, joints = subdivide(check, cost, *given, step)
+
+    def both(t_a, q_a, t_b, q_b) -> tuple[float, float]:  # (g under cost, g with the gain): one ray cast
+        d = cost.distance(t_a, t_b)
+        j = comfort.evaluator.edge_cost(t_a, q_a, t_b, q_b) if d > 0 else 0.0
+        extra = cost.joint_weight * float(np.abs(np.asarray(q_b) - np.asarray(q_a)).sum())
+        return d * (1.0 + cost.gamma_c * j) + extra, d * (1.0 + gain * cost.gamma_c * j) + extra
+
+    pairs = [both(poses[m], joints[m], poses[m + 1], joints[m + 1]) for m in range(len(poses) - 1)]
+    plain, costs = [c for c, _ in pairs], [c for _, c in pairs]
+    total = float(sum(plain))
+    if total > budget:  # (the split path's midpoints cost more than the budget allows: the path as given)
+        poses, joints = given
+        pairs = [both(poses[m], joints[m], poses[m + 1], joints[m + 1]) for m in range(len(poses) - 1)]
+        plain, costs = [c for c, _ in pairs], [c for _, c in pairs]
+        total = float(sum(plain))
+    n = len(poses)
+    for _ in range(iterations):
+        if n < 3 or time.perf_counter() > deadline:
+            break
+        i = int(rng.integers(1, n - 1))
+        w = int(rng.integers(0, window + 1))
+        lo, hi = max(1, i - w), min(n - 2, i + w)
+        turn, shift = rng.normal(0.0, rotation, 3), rng.normal(0.0, translation, 3)
+        new_t, new_q = [], []
+        for k in range(lo, hi + 1):
+            f = 1.0 - abs(k - i) / (w + 1)
+            t = np.array(poses[k], float)
+            t[:3, :3] = rotvec_to_matrix(turn * f) @ t[:3, :3]
+            t[:3, 3] = t[:3, 3] + shift * f
+            ok, q = check.edge(new_t[-1] if new_t else poses[lo - 1], new_q[-1] if new_q else joints[lo - 1], t)
+            if not ok:
+                break
+            new_t.append(t)
+            new_q.append(q)
+        if len(new_t) < hi - lo + 1 or not check.edge(new_t[-1], new_q[-1], poses[hi + 1], joints[hi + 1])[0]:
+            continue
+        if cost.range_limit and not range_ok(joints[:lo] + new_q + joints[hi + 1:], cost.range_limit):
+            continue
+        ct, cq = [poses[lo - 1]] + new_t + [poses[hi + 1]], [joints[lo - 1]] + new_q + [joints[hi + 1]]
+        cand = [both(ct[m], cq[m], ct[m + 1], cq[m + 1]) for m in range(len(ct) - 1)]
+        after = total - sum(plain[lo - 1:hi + 1]) + sum(c for c, _ in cand)
+        if sum(c for _, c in cand) < sum(costs[lo - 1:hi + 1]) and after <= budget:
+            poses[lo:hi + 1], joints[lo:hi + 1] = new_t, new_q
+            plain[lo - 1:hi + 1], costs[lo - 1:hi + 1] = [c for c, _ in cand], [c for _, c in cand]
+            total = after
+    return np.array(poses), np.array(joints)
