@@ -141,7 +141,7 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
        "(weighted methods) by the straight joint-space motion (the whole path first)", range=Range(0, 100_000)),
     _p("joint_shortcut_tolerance", "the joint-space shortcuts keep the path's cost g within (1 + this) times the "
        "shortcut path's", range=Range(0.0, 10.0, "[]")),
-    _p("refine_iterations", "comfort shapes the path (0 = the paper): moves of the chosen plan's inner waypoints "
+    _p("refine_iterations", "comfort shapes the path (0 = off, the paper): moves of the chosen plan's inner waypoints "
        "that lower g with the edge comfort weighed refine_comfort_gain times gamma_C (methods with gamma_C > 0; "
        "the start and the goal stay)", range=Range(0, 100_000)),
     _p("refine_comfort_gain", "the comfort refinement weighs the edge comfort this times gamma_C",

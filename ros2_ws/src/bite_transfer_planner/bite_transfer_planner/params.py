@@ -143,11 +143,14 @@ class PlannerParams:
     # costs never change)
     joint_shortcut_iterations: int = 20
     joint_shortcut_tolerance: float = 0.1
-    # Comfort that shapes the path (issue 14 item 2; our departure, 0 iterations = the paper): the chosen
-    # plan's inner waypoints are moved by a local search that lowers g with the edge comfort weighed
+    # Comfort that shapes the path (issue 14 item 2; our departure, 0 iterations = the paper, and off): the
+    # chosen plan's inner waypoints are moved by a local search that lowers g with the edge comfort weighed
     # refine_comfort_gain times gamma_C (search/smoothing.comfort_refine), for the methods with gamma_C > 0.
-    # The start and the goal stay, so the goal comfort and efficiency do not change.
-    refine_iterations: int = 300
+    # The start and the goal stay, so the goal comfort and efficiency do not change.  Off: on 60 evaluate
+    # trials 300 iterations took ce's J_C along the motion from 0.0446 to 0.0401 (distance only 0.0423, but
+    # ce lower on only 50 % of the trials) for a median joint travel of 3.64 rad against 3.00 and plan times
+    # of 2.3 s against 0.35 s (docs/results/README.md).
+    refine_iterations: int = 0
     refine_comfort_gain: float = 10.0
     refine_step: float = 0.025       # [m, pose metric] the path is split into edges of at most this first
     refine_rotation: float = 0.08    # [rad] sd of a move's rotation of the food poses

@@ -115,8 +115,8 @@ planner:
     joint_shortcut_iterations: 20
     # the joint-space shortcuts keep the path's cost g within (1 + this) times the shortcut path's; in [0, 10]
     joint_shortcut_tolerance: 0.1
-    # comfort shapes the path (0 = the paper): moves of the chosen plan's inner waypoints that lower g with the edge comfort weighed refine_comfort_gain times gamma_C (methods with gamma_C > 0; the start and the goal stay); in [0, 100000]
-    refine_iterations: 300
+    # comfort shapes the path (0 = off, the paper): moves of the chosen plan's inner waypoints that lower g with the edge comfort weighed refine_comfort_gain times gamma_C (methods with gamma_C > 0; the start and the goal stay); in [0, 100000]
+    refine_iterations: 0
     # the comfort refinement weighs the edge comfort this times gamma_C; in [0, 1000]
     refine_comfort_gain: 10.0
     # the comfort refinement first splits the path into edges of at most this (pose metric) [m]; in [0.001, 1]

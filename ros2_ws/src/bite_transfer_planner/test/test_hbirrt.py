@@ -307,7 +307,7 @@ def test_calm_slack_takes_the_free_plan_when_it_is_far_cheaper(planner):
 
 
 def test_the_comfort_refinement_lowers_j_c_along_the_motion_and_keeps_the_goal(planner):
-    # refine_iterations (300 by default, 0 = the paper): the chosen plan's inner waypoints move to lower g
+    # refine_iterations (0 by default, the paper; 300 here): the chosen plan's inner waypoints move to lower g
     # with the edge comfort weighed refine_comfort_gain times; the start, the goal and its costs stay, every
     # edge stays valid, and J_C along the densified motion (evaluation.path_comfort) falls
     from bite_transfer_planner.evaluation.path_comfort import path_comfort

@@ -3,7 +3,6 @@ shortcut and the comfort refinement (our departures, issue 14)."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -167,10 +166,11 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
     under ``cost`` itself (gain 1) stays at most ``budget`` (the caller's: the plan stays the cheapest).  The start and
     the goal never move (the goal comfort and efficiency stay what they were); stops at ``deadline``
     (perf_counter).  Why: the search and the shortcut keep a path near the first one found, and with the
-    paper's weights the comfort part of g is about a third of it, so the arm's links sweep past the face as
-    much as distance only's (Table III: J_C along the motion 0.0446 vs 0.0423 on 60 trials before, 0.0386
-    after, docs/results/README.md).  Returns (poses, joints) as arrays; their edge costs under ``cost``
-    are the caller's."""
+    paper's weights the comfort part of g is about a third of it, so ce's links sweep past the face more than
+    distance only's (J_C along the motion 0.0446 against 0.0423 on 60 evaluate trials).  Measured (300
+    iterations, gain 10, the same 60 trials): 0.0401, for 21 % more joint travel and 2.3 s of plan time
+    instead of 0.35 s, so it is off by default (docs/results/README.md).  Returns (poses, joints) as arrays;
+    their edge costs under ``cost`` are the caller's."""
     given = list(poses), list(joints)
     poses, joints = subdivide(check, cost, *given, step)
 
