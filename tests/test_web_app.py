@@ -22,6 +22,7 @@ import json
 import math
 import os
 import re
+import resource
 import signal
 import socket
 import threading
@@ -52,6 +53,14 @@ CHROMIUM = "/usr/lib/chromium/chromium"
 # simulated arm, camera and 500 Hz loops (SCHED_FIFO) and the perception, so it runs at the web_app's own
 # niceness (feeding_graph.yaml), not behind every node of the graph (nice needs root; without it, nice 0).
 BROWSER_NICE = -10
+# SCHED_FIFO of Chromium's network service, every thread of it: it answers the server's WebSocket pings and stands
+# for the network stack of the person's own phone or tablet, which the graph's real-time threads do not starve.
+# At nice -10 beside them on these two cores it left a ping unanswered for 2 s during a calibration (the arm's
+# motion, the camera and the loops saturating both cores; the watchdog took 947 ms to answer the stop) and the
+# web_app took the page for gone (the CI run of 84b457d, and again here).  Above the sensors and the loops
+# (35-45), below the web server's thread (50); RLIMIT_RTTIME ends one that spins instead of letting it starve the
+# machine.
+NETWORK_PRIORITY = 46
 AXE = os.path.join(ROOT, "tests", "vendor", "axe-core", "axe.min.js")
 BITE_TIMEOUT = 360.0  # [s] a bite from the page on two loaded cores (perceive, plan, execute, bite, back out)
 
@@ -183,6 +192,21 @@ def web_graph(tmp_path_factory):
             os.environ["ROS_DOMAIN_ID"] = saved
 
 
+def network_service_realtime(priority: int = NETWORK_PRIORITY) -> list[int]:
+    """Chromium's network service processes (children of this test) under SCHED_FIFO ``priority``, all their
+    threads, RLIMIT_RTTIME 1 s soft (SIGXCPU, which ends it) and 2 s hard: their pids."""
+    pids = [p.pid for p in psutil.Process().children(recursive=True)
+            if "network.mojom.NetworkService" in " ".join(p.cmdline())]
+    for pid in pids:
+        resource.prlimit(pid, resource.RLIMIT_RTTIME, (1_000_000, 2_000_000))
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:  # (a thread that ended)
+                pass
+    return pids
+
+
 def open_page(env, width: int = 1000, height: int = 1000):
     # (bypass_csp: axe-core is injected as a script tag, which the page's own CSP forbids)
     ctx = env["browser"].new_context(viewport={"width": width, "height": height}, bypass_csp=True)
@@ -190,6 +214,7 @@ def open_page(env, width: int = 1000, height: int = 1000):
     console: list[str] = []
     page.on("console", lambda m: console.append(m.text))
     page.goto(env["url"])
+    assert network_service_realtime(), "no network service process of Chromium's"  # (its new threads too)
     end = time.monotonic() + 60.0
     while not page.evaluate("() => !!(window.bite && window.bite.states > 0)"):
         if time.monotonic() > end:

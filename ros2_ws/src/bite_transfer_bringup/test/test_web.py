@@ -191,9 +191,11 @@ def test_a_browser_that_stops_answering_the_pings_counts_as_gone():
     port = server.start()
     try:
         with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:  # answers the pings (its own thread)
-            end, states = time.monotonic() + 2.0, 0
+            end, states, got = time.monotonic() + 2.0, 0, 0
             while time.monotonic() < end:
                 states += json.loads(ws.recv(timeout=5.0))["type"] == "state"
+                got += 1
+                ws.send(json.dumps({"type": "ack", "n": got}))  # (as the page's script does)
             assert states >= 15 and not said, (states, said)  # (10 states a second)
         with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
             key = base64.b64encode(b"0123456789abcdef").decode()
@@ -217,5 +219,42 @@ def test_a_browser_that_stops_answering_the_pings_counts_as_gone():
             time.sleep(0.05)
         assert len(said) == 1 and said[0].startswith("a page's socket ended without a close from its browser"), said
         assert "a ping unanswered for 0.5 s" in said[0]
+    finally:
+        server.stop()
+
+
+def test_a_page_that_does_not_take_its_messages_is_sent_no_backlog():
+    """MAX_IN_FLIGHT: the stream waits while that many states and frames wait for the page's acknowledgement (a
+    starved renderer), so the browser's network service reads on and answers the pings, and the page gets the
+    newest state when it catches up; bad acknowledgements are ignored without a reply."""
+    import time
+
+    import websockets.sync.client as wsc
+    from bite_transfer_bringup.web.server import MAX_IN_FLIGHT, ServerConfig, WebServer
+
+    said: list[str] = []
+    state = PageState(0.25, 3.0)
+    server = WebServer(state, None, ServerConfig(port=0, disconnect_timeout=1.0), log=said.append)
+    port = server.start()
+    try:
+        with wsc.connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as ws:
+            time.sleep(2.0)  # (20 states' time, none acknowledged)
+            first = []
+            while True:
+                try:
+                    first.append(json.loads(ws.recv(timeout=0.5)))
+                except TimeoutError:
+                    break
+            assert len(first) == MAX_IN_FLIGHT and all(m["type"] == "state" for m in first), len(first)
+            for bad in ({"type": "ack", "n": 10**6}, {"type": "ack", "n": -1}, {"type": "ack", "n": True},
+                        {"type": "ack", "n": 1.5}, {"type": "ack", "n": 2, "x": 0}):
+                ws.send(json.dumps(bad))
+            replies = [json.loads(ws.recv(timeout=5.0))]  # the last one is no ack: a command, refused
+            assert replies[0]["type"] == "reply" and not replies[0]["ok"], replies
+            state.event("caught up")
+            ws.send(json.dumps({"type": "ack", "n": MAX_IN_FLIGHT + 1}))  # (the states and the reply)
+            late = json.loads(ws.recv(timeout=5.0))
+            assert late["type"] == "state" and late["events"][-1]["text"] == "caught up"  # the newest, no backlog
+            assert not said, said  # (the pings were answered all along: not gone)
     finally:
         server.stop()

@@ -4,7 +4,9 @@
     GET  /api/state     the PageState snapshot as JSON
     POST /api/command   one command (commands.py) as JSON: {"ok": bool, "message": str}
     WS   /ws            the snapshot every 1 / update_rate s and each new camera frame (a binary
-                        JPEG message, at most camera_rate a second); commands in, replies out
+                        JPEG message, at most camera_rate a second), while fewer than MAX_IN_FLIGHT
+                        of them wait for the page's {"type": "ack", "n": messages received}; commands
+                        in, replies out
 
 Every route needs ``?token=T`` (or the header ``X-Bite-Token: T``) when a token is set; a
 WebSocket must come from the page's own origin.  ``actions.on_command(Command) -> (ok, message)``
@@ -54,6 +56,13 @@ class ServerConfig:
 
 
 PING_INTERVAL = 0.5  # [s] the server's WebSocket pings to each page (a pong ends the wait for it)
+# Messages (states and camera frames) sent to a page and not yet acknowledged by its script ({"type": "ack",
+# "n": messages received}): the stream waits beyond this.  Without it a page whose renderer was starved (two
+# loaded cores) got a backlog, and its browser's network service, which hands a socket's frames to the page only
+# as the page takes them, read no further: the server's ping behind them went unanswered for 2 s and the page
+# was taken for gone mid-feed (an arm stopped by a page that was there).  Now a starved page gets the newest
+# state when it catches up, and the pings get through.
+MAX_IN_FLIGHT = 6
 
 
 class FeedOwner:
@@ -144,6 +153,7 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
         await ws.accept()
         who = object()
         stop = asyncio.Event()
+        flow = {"sent": 0, "acked": 0}  # messages sent to this page, and those its script said it received
 
         async def sender():
             last_seq, period = 0, 1.0 / config.update_rate
@@ -152,10 +162,14 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
                 while not stop.is_set():
                     frame = state.latest_frame()
                     now = time.monotonic()
-                    if frame is not None and frame.seq != last_seq:  # (the node makes them at camera_rate)
+                    if (frame is not None and frame.seq != last_seq  # (the node makes them at camera_rate)
+                            and flow["sent"] - flow["acked"] < MAX_IN_FLIGHT - 1):  # (room for the state)
+                        flow["sent"] += 1  # (counted before it goes: a reply may be sent while it waits)
                         await ws.send_bytes(frame.jpeg)
                         last_seq = frame.seq
-                    await ws.send_text(json.dumps({"type": "state", **state.snapshot(now)}, allow_nan=False))
+                    if flow["sent"] - flow["acked"] < MAX_IN_FLIGHT:
+                        flow["sent"] += 1
+                        await ws.send_text(json.dumps({"type": "state", **state.snapshot(now)}, allow_nan=False))
                     tick = max(tick + period, time.monotonic())  # (a fixed rate, no backlog after a stall)
                     await asyncio.sleep(tick - time.monotonic())
             except Exception as exc:  # a closed socket ends it; anything else is a bug to see in the log
@@ -174,8 +188,14 @@ def make_app(state: PageState, actions, config: ServerConfig, log=print):
                         obj = json.loads(text)
                     except ValueError:
                         obj = None
+                    if isinstance(obj, dict) and obj.get("type") == "ack" and set(obj) == {"type", "n"}:
+                        n = obj["n"]  # (no reply: the stream's flow control, not a command)
+                        if isinstance(n, int) and not isinstance(n, bool) and 0 <= n <= flow["sent"]:
+                            flow["acked"] = max(flow["acked"], n)
+                        continue
                     reply = await run_command(obj, who) if obj is not None else {"ok": False,
                                                                                   "message": "command: not JSON"}
+                flow["sent"] += 1  # (the page counts every message it receives)
                 await ws.send_text(json.dumps({"type": "reply", **reply}))
         except WebSocketDisconnect as exc:
             if exc.code not in (1000, 1001):  # (no close from the browser: uvicorn's keepalive ended it, or TCP did)

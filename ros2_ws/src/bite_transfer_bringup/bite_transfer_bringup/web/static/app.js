@@ -23,7 +23,10 @@
       setTimeout(connect, backoff);
       backoff = Math.min(backoff * 2, 4000);
     };
+    let received = 0;  // (this socket's: the server sends while few of its messages wait for this count)
     ws.onmessage = (ev) => {
+      received += 1;
+      if (ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify({ type: "ack", n: received }));
       if (typeof ev.data !== "string") { showFrame(ev.data); return; }
       const msg = JSON.parse(ev.data);
       if (msg.type === "state") { stats.states += 1; stats.lastState = msg; render(msg); }
