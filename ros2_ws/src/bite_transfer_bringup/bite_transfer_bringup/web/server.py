@@ -62,7 +62,7 @@ PING_INTERVAL = 0.5  # [s] the server's WebSocket pings to each page (a pong end
 # as the page takes them, read no further: the server's ping behind them went unanswered for 2 s and the page
 # was taken for gone mid-feed (an arm stopped by a page that was there).  Now a starved page gets the newest
 # state when it catches up, and the pings get through.
-MAX_IN_FLIGHT = 6
+MAX_IN_FLIGHT = 4
 
 
 class FeedOwner:
