@@ -17,8 +17,10 @@ socket that started a feed closes and ``stop_on_disconnect`` is on, the node get
 socket whose browser does not answer the server's WebSocket ping (every PING_INTERVAL s) within
 ``disconnect_timeout`` s is closed as gone (uvicorn's keepalive), so a browser that goes away
 without closing anything (a phone off the network, a device that died) stops the feed it started
-too.  The browser's network stack answers the pings, not the page's JavaScript: a page whose
-script is busy or starved for a while (a renderer on two loaded cores) is not taken for gone.
+too.  The browser's network stack answers the pings, not the page's JavaScript, but only as far
+as the page has taken what came before them: the stream waits while MAX_IN_FLIGHT messages wait
+for the page's acknowledgement, so a page whose script is busy or starved for a while (a renderer
+on two loaded cores) gets no backlog and is not taken for gone.
 """
 
 from __future__ import annotations
