@@ -192,14 +192,30 @@ def web_graph(tmp_path_factory):
             os.environ["ROS_DOMAIN_ID"] = saved
 
 
+def network_services() -> list:
+    """Chromium's network service processes among this test's children (a zombie or a process that ended while
+    they were listed is none: psutil raised on one once, failing three tests)."""
+    found = []
+    for p in psutil.Process().children(recursive=True):
+        try:
+            if "network.mojom.NetworkService" in " ".join(p.cmdline()):
+                found.append(p)
+        except psutil.Error:
+            pass
+    return found
+
+
 def network_service_realtime(priority: int = NETWORK_PRIORITY) -> list[int]:
     """Chromium's network service processes (children of this test) under SCHED_FIFO ``priority``, all their
     threads, RLIMIT_RTTIME 1 s soft (SIGXCPU, which ends it) and 2 s hard: their pids."""
-    pids = [p.pid for p in psutil.Process().children(recursive=True)
-            if "network.mojom.NetworkService" in " ".join(p.cmdline())]
+    pids = [p.pid for p in network_services()]
     for pid in pids:
-        resource.prlimit(pid, resource.RLIMIT_RTTIME, (1_000_000, 2_000_000))
-        for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            resource.prlimit(pid, resource.RLIMIT_RTTIME, (1_000_000, 2_000_000))
+            tids = os.listdir(f"/proc/{pid}/task")
+        except (ProcessLookupError, FileNotFoundError):  # (it ended: Chromium starts another)
+            continue
+        for tid in tids:
             try:
                 os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
             except ProcessLookupError:  # (a thread that ended)
@@ -461,9 +477,7 @@ def test_a_browser_that_stops_answering_mid_transfer_stops_the_arm(web_graph):
     stopped = []
 
     def go(ctx, page) -> None:
-        me = psutil.Process()
-        stopped.extend(p for p in me.children(recursive=True)
-                       if "network.mojom.NetworkService" in " ".join(p.cmdline()))
+        stopped.extend(network_services())
         assert stopped, "no network service process of Chromium's to stop"
         for p in stopped:
             p.send_signal(signal.SIGSTOP)

@@ -115,7 +115,11 @@ class GraphParts:
             future = fn()
             box["future"] = future
             future.add_done_callback(lambda _f: done.set())
-        timer = self.node.create_timer(0.0, fire, callback_group=self.clients)
+        # (created stopped and started once named: a started one fired on the executor's thread before
+        # create_timer returned, and fire() found no ``timer``: a NameError that ended the node's spin, seen
+        # once in a calibration that then waited its 180 s)
+        timer = self.node.create_timer(0.0, fire, callback_group=self.clients, autostart=False)
+        timer.reset()
         return timer, box, done
 
     def _wait(self, fn, timeout: float, what: str, cancelable: bool = True):

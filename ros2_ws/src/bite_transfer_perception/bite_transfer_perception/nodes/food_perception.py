@@ -241,7 +241,9 @@ class FoodPerceptionNode(Node):
         def fire():
             timer.cancel()
             self._follower.send_goal_async(goal).add_done_callback(on_goal)
-        timer = self.create_timer(0.0, fire, callback_group=self._follower_group)
+        # (created stopped, started once named: fire() may run on the executor's thread at once)
+        timer = self.create_timer(0.0, fire, callback_group=self._follower_group, autostart=False)
+        timer.reset()
         return timer
 
     def _move(self, here: np.ndarray, target: np.ndarray) -> None:
