@@ -85,6 +85,7 @@ class TwistLog:
 
         self.node = rclpy.create_node("web_app_test")
         self.log: deque = deque(maxlen=50000)
+        self.arrived: deque = deque(maxlen=50000)  # (this process's wall clock at the drain, speed)
         self._sub = PolledSubscription(self.node, TwistStamped, "/cmd_twist", best_effort(1000), raw=True)
         self.node.create_timer(0.05, self._drain)
         self._reset = self.node.create_client(Trigger, "/sim/reset")
@@ -101,12 +102,15 @@ class TwistLog:
     def _drain(self) -> None:
         from bite_transfer_core.ros.cdr import decode_stamped6
 
+        now = time.time()
         for data in self._sub.take_all():
             try:
                 sec, nsec, _, v = decode_stamped6(data)
             except ValueError:
                 continue
-            self.log.append((sec + nsec * 1e-9, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)))
+            speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+            self.log.append((sec + nsec * 1e-9, speed))
+            self.arrived.append((now, speed))
 
     def sim_reset(self) -> None:
         """The fake hardware afresh (/sim/reset: the arm home, the food whole): after a feed a stall
@@ -127,10 +131,12 @@ class TwistLog:
     def moving(self, within: float = 0.3, speed: float = 0.003) -> bool:
         return any(v > speed for _, v in self.since(time.time() - within))
 
-    def moving_for(self, speed: float = 0.003, gap: float = 0.2) -> float:
+    def moving_for(self, speed: float = 0.003, gap: float = 0.2, by_arrival: bool = False) -> float:
         """[s] how long the arm has been moving (twists above ``speed`` with no pause over ``gap``); 0 when
-        it is not moving now."""
-        runs = [t for t, v in sorted(self.since(time.time() - 30.0)) if v > speed]
+        it is not moving now.  By the twists' stamps, or (``by_arrival``) by when this process took them."""
+        since = time.time() - 30.0
+        log = [x for x in list(self.arrived) if x[0] >= since] if by_arrival else self.since(since)
+        runs = [t for t, v in sorted(log) if v > speed]
         if not runs or time.time() - runs[-1] > gap:
             return 0.0
         k = len(runs) - 1
@@ -317,7 +323,9 @@ def wait_transfer(page, twists: TwistLog, timeout: float) -> bool:
         # (no upper bound: this process may have slept through the first seconds of the motion on two loaded
         # cores; a gap of 1 s: the admittance's stamps, those of its F/T samples, lagged the wall clock by more than
         # the 0.2 s default in a fresh clone's run, and the whole transfer was missed)
-        if twists.stage == "execute" and twists.moving_for(gap=1.0) > 0.2:
+        # (and by arrival: in a fresh clone's run the close test saw a whole 4.5 s transfer as not moving, twice)
+        moved = max(twists.moving_for(gap=1.0), twists.moving_for(gap=1.0, by_arrival=True))
+        if twists.stage == "execute" and moved > 0.2:
             return True
         if time.monotonic() >= look:
             s = state(page)
