@@ -106,13 +106,19 @@ class CostModel:
     def distance(self, t_a, t_b) -> float:
         return float(pose_distance(t_a, t_b, self.rotation_weight))
 
-    def edge(self, comfort, t_a, q_a, t_b, q_b) -> float:
-        """Eq. 5 / Eq. 14: d (1 + gamma_C J_C at the edge midpoint); with ``joint_weight`` (our
-        departure, off by default) plus joint_weight * sum |q_b - q_a|."""
+    def edge_terms(self, comfort, t_a, q_a, t_b, q_b) -> tuple[float, float, float]:
+        """(d, J_C at the edge midpoint (0 where the method or the edge has none), the joint term) of
+        :meth:`edge`, which is d (1 + gamma_C J_C) + the joint term."""
         d = self.distance(t_a, t_b)
         extra = 0.0
         if self.joint_weight > 0 and q_a is not None and q_b is not None:
             extra = self.joint_weight * float(np.abs(np.asarray(q_b, float) - np.asarray(q_a, float)).sum())
         if not self.uses_edge_comfort or comfort is None or d == 0.0:
-            return d + extra
-        return d * (1.0 + self.gamma_c * comfort.evaluator.edge_cost(t_a, q_a, t_b, q_b)) + extra
+            return d, 0.0, extra
+        return d, comfort.evaluator.edge_cost(t_a, q_a, t_b, q_b), extra
+
+    def edge(self, comfort, t_a, q_a, t_b, q_b) -> float:
+        """Eq. 5 / Eq. 14: d (1 + gamma_C J_C at the edge midpoint); with ``joint_weight`` (our
+        departure, off by default) plus joint_weight * sum |q_b - q_a|."""
+        d, j, extra = self.edge_terms(comfort, t_a, q_a, t_b, q_b)
+        return d * (1.0 + self.gamma_c * j) + extra

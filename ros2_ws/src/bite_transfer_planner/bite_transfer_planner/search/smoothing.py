@@ -175,9 +175,7 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
     poses, joints = subdivide(check, cost, *given, step)
 
     def both(t_a, q_a, t_b, q_b) -> tuple[float, float]:  # (g under cost, g with the gain): one ray cast
-        d = cost.distance(t_a, t_b)
-        j = comfort.evaluator.edge_cost(t_a, q_a, t_b, q_b) if d > 0 else 0.0
-        extra = cost.joint_weight * float(np.abs(np.asarray(q_b) - np.asarray(q_a)).sum())
+        d, j, extra = cost.edge_terms(comfort, t_a, q_a, t_b, q_b)
         return d * (1.0 + cost.gamma_c * j) + extra, d * (1.0 + gain * cost.gamma_c * j) + extra
 
     pairs = [both(poses[m], joints[m], poses[m + 1], joints[m + 1]) for m in range(len(poses) - 1)]
