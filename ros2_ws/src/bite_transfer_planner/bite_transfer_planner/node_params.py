@@ -155,6 +155,11 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
        range=Range(0, 20)),
     _p("refine_tolerance", "the comfort refinement keeps the path's g within (1 + this) times the smoothed path's "
        "(and the plan the cheapest)", range=Range(0.0, 10.0, "[]")),
+    _p("approach_distance", "a straight final approach (0 = the paper): the weighted methods' goal trees start with "
+       "the straight motion from the goal out along the mouth axis by this, the search grows from its outer end "
+       "and the smoothing keeps it", "m", range=Range(0.0, 0.3, "[]")),
+    _p("approach_step", "the straight final approach's edges are at most this long", "m",
+       range=Range(0.001, 0.1, "[]")),
     _p("max_linear_speed", "trajectory timing: fork_tip speed bound", "m/s", range=POSITIVE),
     _p("max_angular_speed", "trajectory timing: fork_tip rotation speed bound", "rad/s", range=POSITIVE),
     _p("max_joint_speed", "trajectory timing: joint speed bound", "rad/s", range=POSITIVE),

@@ -159,6 +159,14 @@ class PlannerParams:
     # the refined path's g (the method's own, gain 1) stays within (1 + this) of the smoothed path's, and below
     # the next plan's total less the goal terms (the plan stays the cheapest)
     refine_tolerance: float = 0.1
+    # A straight final approach along the mouth axis (issue 14 item 2; our departure, 0 = the paper): for the
+    # weighted methods each goal tree starts with the straight motion from the goal out of the mouth along its
+    # axis (+z of the mouth frame, the food's orientation kept) by approach_distance, in edges of at most
+    # approach_step; the tree grows from its outer end (the staging pose) only, and the smoothing keeps those
+    # edges, so the arm turns and travels sideways away from the face and comes in straight (search/tree.py).
+    # A goal whose straight approach does not pass the checks is searched as in the paper.
+    approach_distance: float = 0.0  # [m]
+    approach_step: float = 0.02     # [m]
     # Our departure (speed; False = the paper's search, every goal tree grown until connected or
     # abandoned): drop an open goal tree once its lower bound d(p_0, p_G) + goal terms (an edge costs
     # at least its d) is above the cheapest raw path found: it could not be chosen over that path.
@@ -185,7 +193,7 @@ class PlannerParams:
                     "mouth_height", "mouth_depth", "max_bites", "rrt_step", "rrt_knn",
                     "rrt_max_iterations", "rrt_goal_attempts", "rrt_timeout", "rrt_connect_steps", "edge_resolution",
                     "max_joint_step", "link_check_step", "max_linear_speed", "max_angular_speed",
-                    "max_joint_speed", "ray_centre_pitch", "refine_step"]
+                    "max_joint_speed", "ray_centre_pitch", "refine_step", "approach_step"]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be positive, got {getattr(self, name)!r}")
@@ -195,7 +203,7 @@ class PlannerParams:
                      "joint_travel_weight", "joint_range_limit", "calm_slack", "goal_ik_pull",
                      "joint_shortcut_iterations", "joint_shortcut_tolerance", "refine_iterations",
                      "refine_comfort_gain", "refine_rotation", "refine_translation", "refine_window",
-                     "refine_tolerance"]:
+                     "refine_tolerance", "approach_distance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -249,14 +249,15 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
         for n, raw in enumerate(plans[:params.smooth_best]):
             # each path's smoothing draws from a stream of its own (seed, goal): a path smooths the
             # same whatever else the search reached
+            keep = rrt.approach[raw.goal_index]  # (a straight final approach stays as it is)
             poses, joints, costs = shortcut(rrt.check, cost, rrt.comfort, raw.food_poses, raw.joints,
                                             params.shortcut_iterations, np.random.default_rng((seed, raw.goal_index)),
-                                            params.rrt_step, rrt.raw_costs[raw.goal_index])
+                                            params.rrt_step, rrt.raw_costs[raw.goal_index], keep)
             if params.joint_shortcut_iterations and cost.weighted:
                 poses, joints, costs = joint_shortcut(scene, rrt.check, cost, rrt.comfort, poses, joints, costs,
                                                       params.joint_shortcut_iterations,
                                                       np.random.default_rng((seed, raw.goal_index, 1)),
-                                                      params.joint_shortcut_tolerance)
+                                                      params.joint_shortcut_tolerance, keep)
             plans[n] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[raw.goal_index],
                                  raw.goal_index, poses, joints, costs)
         plans.sort(key=lambda p: p.total_cost)
@@ -271,7 +272,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
             poses, joints = comfort_refine(rrt.check, cost, rrt.comfort, best.food_poses, best.joints,
                                            np.random.default_rng((seed, best.goal_index, 2)), params.refine_iterations,
                                            params.refine_comfort_gain, params.refine_step, params.refine_rotation,
-                                           params.refine_translation, params.refine_window, budget, deadline)
+                                           params.refine_translation, params.refine_window, budget, deadline,
+                                           rrt.approach[best.goal_index])
             plans[0] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[best.goal_index], best.goal_index,
                                  poses, joints)
         timings["planning"] = time.perf_counter() - t_plan
@@ -282,7 +284,8 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                  "first_solution_search": None if rrt.first_connection is None else rrt.first_connection - t_plan,
                  "goal_nodes": int(sum(t.n for t in rrt.goal_trees)), "edges_checked": rrt.check.n_edges,
                  "ik_calls": rrt.check.n_ik, "goals": len(goalset.goals), "reached": len(plans),
-                 "bounded": sorted(rrt.bounded), "too_far": sorted(rrt.too_far), "range_refused": rrt.range_refused,
+                 "bounded": sorted(rrt.bounded), "approached": [k for k, n in enumerate(rrt.approach) if n],
+                 "too_far": sorted(rrt.too_far), "range_refused": rrt.range_refused,
                  "range_relaxed": bool(relaxed),
                  "edge_failures": dict(rrt.check.failures), "unreached": sorted(set(range(len(goalset.goals)))
                                                                                - set(rrt.connections))}

@@ -129,6 +129,10 @@ planner:
     refine_window: 2
     # the comfort refinement keeps the path's g within (1 + this) times the smoothed path's (and the plan the cheapest); in [0, 10]
     refine_tolerance: 0.1
+    # a straight final approach (0 = the paper): the weighted methods' goal trees start with the straight motion from the goal out along the mouth axis by this, the search grows from its outer end and the smoothing keeps it [m]; in [0, 0.3]
+    approach_distance: 0.0
+    # the straight final approach's edges are at most this long [m]; in [0.001, 0.1]
+    approach_step: 0.02
     # trajectory timing: fork_tip speed bound [m/s]; in (0, inf)
     max_linear_speed: 0.1
     # trajectory timing: fork_tip rotation speed bound [rad/s]; in (0, inf)

@@ -336,3 +336,42 @@ def test_the_comfort_refinement_lowers_j_c_along_the_motion_and_keeps_the_goal(p
         assert float(np.ptp(refined.joints, axis=0).max()) <= PlannerParams().joint_range_limit + 1e-9
     with pytest.raises(ValueError, match="refine_comfort_gain"):
         PlannerParams(refine_comfort_gain=-1.0)
+
+
+def test_a_straight_final_approach_along_the_mouth_axis_is_planned_and_kept(planner):
+    # approach_distance (0 by default, the paper): the weighted methods' goal trees start with the straight
+    # motion out of the mouth along its axis; the plan ends with it (the goal's orientation, the same x and y,
+    # approach_step apart in z), smoothing and the comfort refinement keep it, and every edge is valid.  The
+    # baselines plan as in the paper.
+    from bite_transfer_planner.evaluation.trials import TABLE_II, build_trial_scene, make_trials
+
+    params = PlannerParams(approach_distance=0.06, refine_iterations=50)
+    straight = 0
+    for trial in make_trials(3, 0)[::2]:
+        scene = build_trial_scene(trial, params)
+        r = planner.plan(scene, "ce", Weights(*TABLE_II), seed=trial.seed)
+        assert r.status is Status.SUCCESS, r.message
+        ok, why = verify_plan(scene, r.plan)
+        assert ok, why
+        assert r.stats["approached"], "no goal had a straight approach"
+        if r.plan.goal_index in r.stats["approached"]:
+            straight += 1
+            tail = r.plan.food_poses[-4:]  # 0.06 m in 3 edges of 0.02 m, the goal last
+            goal = tail[-1]
+            for i, t in enumerate(tail[::-1]):
+                np.testing.assert_allclose(t[:3, :3], goal[:3, :3], atol=1e-9)
+                np.testing.assert_allclose(t[:2, 3], goal[:2, 3], atol=1e-9)
+                assert t[2, 3] - goal[2, 3] == pytest.approx(0.02 * i, abs=1e-9)
+            assert r.plan.food_poses[-5][:3, 3] != pytest.approx(tail[0][:3, 3], abs=1e-6)  # it grew from there
+        scene.close()
+        plain = build_trial_scene(trial)
+        staged = build_trial_scene(trial, params)
+        a = planner.plan(plain, "distance", seed=trial.seed)
+        b = planner.plan(staged, "distance", seed=trial.seed)
+        np.testing.assert_array_equal(a.plan.food_poses, b.plan.food_poses)
+        plain.close()
+        staged.close()
+    assert straight >= 1
+    for bad in ({"approach_distance": -0.01}, {"approach_step": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            PlannerParams(**bad)

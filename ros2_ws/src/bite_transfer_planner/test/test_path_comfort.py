@@ -60,3 +60,15 @@ def test_path_comfort_is_a_mean_along_the_motion(planned):
     one = path_comfort(still, cache)
     assert one["comfort_length"] == one["comfort_time"] == pytest.approx(cache.cost(plan.food_poses[-1],
                                                                                     plan.joints[-1]))
+    assert one["comfort_exposure"] == 0.0
+
+
+def test_the_exposure_is_j_c_integrated_over_fork_travel(planned):
+    # comfort_exposure = the length-weighted mean times the fork's path length: a detour where J_C is low lowers
+    # the mean but adds to the exposure
+    _, plan, cache = planned
+    out = path_comfort(plan, cache)
+    _, _, fork, _ = densify(plan)
+    length = float(np.linalg.norm(np.diff(fork, axis=0), axis=1).sum())
+    assert out["comfort_exposure"] == pytest.approx(out["comfort_length"] * length, rel=1e-12)
+    assert 0.0 < out["comfort_exposure"] < length

@@ -8,6 +8,8 @@ every sample.  It returns:
 
   comfort_length: the mean of J_C over the fork_tip's path length (trapezoids in arc length);
   comfort_time:   the mean of J_C over the plan's time (its bounded-velocity timing);
+  comfort_exposure: J_C integrated over the fork_tip's path length [m], not divided by it: a longer motion
+                  near the face counts more (a mean can fall by adding travel where J_C is low);
   comfort_samples: how many poses were evaluated.
 
 A plan that does not move (one waypoint) has both means equal to J_C at that pose.  The
@@ -66,6 +68,7 @@ def path_comfort(plan, comfort, fork_step: float = FORK_STEP, joint_step: float 
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fork, axis=0), axis=1))])
     length = _weighted_mean(j, arc)
     timed = _weighted_mean(j, times)
-    return {"comfort_length": float(j[0]) if length is None else length,
+    exposure = 0.0 if length is None else length * float(arc[-1])
+    return {"comfort_length": float(j[0]) if length is None else length, "comfort_exposure": exposure,
             "comfort_time": float(j[0]) if timed is None else timed,
             "comfort_samples": int(len(j))}

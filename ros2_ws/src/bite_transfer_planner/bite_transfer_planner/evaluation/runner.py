@@ -22,7 +22,7 @@ def plan_record(trial: Trial, regime: Regime, status: str = "ERROR", message: st
     return {"trial": trial.index, "regime": regime.name, "method": regime.method, "status": status,
             "message": message, "plan_time": None, "comfort_path": None, "comfort_goal": None,
             "efficiency": None, "distance_cost": None, "total_cost": None, "n_waypoints": None,
-            "comfort_length": None, "comfort_time": None, "comfort_samples": None,
+            "comfort_length": None, "comfort_time": None, "comfort_exposure": None, "comfort_samples": None,
             "goals": None, "reached": None, **{k: None for k in MOTION_METRICS}}
 
 

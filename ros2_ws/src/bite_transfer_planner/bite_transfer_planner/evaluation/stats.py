@@ -6,19 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 
-METRICS = ("comfort_path", "comfort_goal", "efficiency", "comfort_length", "comfort_time")
-COMFORT_METRICS = ("comfort_path", "comfort_length", "comfort_time", "comfort_goal")
+METRICS = ("comfort_path", "comfort_goal", "efficiency", "comfort_length", "comfort_time", "comfort_exposure")
+COMFORT_METRICS = ("comfort_path", "comfort_length", "comfort_time", "comfort_exposure", "comfort_goal")
 # how much the arm moves (evaluation.motion): raw only, summarised by median and max as well
 MOTION_METRICS = ("joint_travel", "max_joint_excursion", "fork_path", "peak_link_speed_near_face")
 METRIC_TITLES = {"comfort_path": "comfort (waypoint mean J_C)", "comfort_goal": "comfort (goal J_C)",
                  "efficiency": "efficiency (goal J_E)",
                  "comfort_length": "comfort (J_C along the motion, length-weighted)",
-                 "comfort_time": "comfort (J_C along the motion, time-weighted)"}
+                 "comfort_time": "comfort (J_C along the motion, time-weighted)",
+                 "comfort_exposure": "comfort exposure (J_C integrated over fork travel) [m]"}
 
 NORMALISATION = (
     "Per trial, each metric (comfort_path = mean J_C over the plan's waypoints, comfort_length and "
     "comfort_time = J_C along the densified motion of the food, fork and robot, weighted by fork travel "
-    "and by time (evaluation.path_comfort), comfort_goal = J_C at the goal, efficiency = J_E at the goal) "
+    "and by time (evaluation.path_comfort), comfort_exposure = that J_C integrated over fork travel (not divided "
+    "by it), comfort_goal = J_C at the goal, efficiency = J_E at the goal) "
     "of each regime is divided by the largest value "
     "of that metric over the regimes evaluated for that trial in this run; values lie in [0, 1], "
     "1 = the worst regime on that trial. Only trials where every regime succeeded are used for the "

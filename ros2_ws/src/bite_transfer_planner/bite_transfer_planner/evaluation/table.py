@@ -57,7 +57,9 @@ def comfort_markdown(summary: dict, regimes: list[Regime], paired: dict | None =
     """The section on the three comfort measures (raw J_C, mean ± std) and the paired test."""
     lines = ["", f"Comfort of the motion (raw J_C, successful plans): the waypoint mean, then J_C along the plan "
              f"densified to {FORK_STEP * 100:g} cm of fork travel and {JOINT_STEP:g} rad of joint motion (food, fork "
-             "and every link; evaluation.path_comfort), weighted by fork travel and by time, and at the goal.", "",
+             "and every link; evaluation.path_comfort), weighted by fork travel and by time, integrated over fork "
+             "travel (the exposure: a mean falls when travel is added where J_C is low, the exposure does not), "
+             "and at the goal.", "",
              "| regime | " + " | ".join(METRIC_TITLES[m] for m in COMFORT_METRICS) + " |",
              "|---|" + "---|" * len(COMFORT_METRICS)]
     for reg in regimes:

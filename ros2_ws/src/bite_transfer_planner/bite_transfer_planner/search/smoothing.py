@@ -25,19 +25,20 @@ def edge_costs(cost: CostModel, comfort: ComfortCache | None, poses: np.ndarray,
 
 
 def shortcut(check: MotionChecker, cost: CostModel, comfort, poses, joints, iterations: int,
-             rng: np.random.Generator, step: float, costs: np.ndarray | None = None):
+             rng: np.random.Generator, step: float, costs: np.ndarray | None = None, keep: int = 0):
     """Shortcut smoothing: replace a stretch i..j by a straight, re-checked sub-path when it is
     valid and not more expensive under the method's g. Never raises the cost, never breaks a
     constraint (every new edge passes MotionChecker.edge; with the cost model's ``range_limit`` [rad]
     no joint's range over the path grows past it). ``costs``: the path's edge costs when known (computed if
-    None). Returns (poses, joints, edge costs)."""
+    None). The last ``keep`` edges (a straight final approach) stay as they are. Returns (poses, joints, edge
+    costs)."""
     poses, joints = list(poses), list(joints)
     costs = list(edge_costs(cost, comfort, np.array(poses), np.array(joints)) if costs is None else costs)
     for _ in range(iterations):
-        if len(poses) < 3:
+        if len(poses) - keep < 3:
             break
-        i = int(rng.integers(0, len(poses) - 2))
-        j = int(rng.integers(i + 2, len(poses)))
+        i = int(rng.integers(0, len(poses) - keep - 2))
+        j = int(rng.integers(i + 2, len(poses) - keep))
         d = cost.distance(poses[i], poses[j])
         n = max(1, int(math.ceil(d / step)))
         if n >= j - i:
@@ -87,7 +88,7 @@ def joint_line(scene, q_a: np.ndarray, q_b: np.ndarray, step: float, joint_step:
 
 
 def joint_shortcut(scene, check: MotionChecker, cost: CostModel, comfort, poses, joints, costs, iterations: int,
-                   rng: np.random.Generator, tolerance: float):
+                   rng: np.random.Generator, tolerance: float, keep: int = 0):
     """Joint-space smoothing (our departure, for a calmer arm; issue 14): replace a stretch i..j by the
     straight joint-space motion q_i -> q_j when every new edge passes MotionChecker.edge (the food,
     fork and hand along the straight pose interpolation between the new waypoints, the links along
@@ -95,18 +96,18 @@ def joint_shortcut(scene, check: MotionChecker, cost: CostModel, comfort, poses,
     the method's g stays at most (1 + ``tolerance``) times what it was on entry.  The stretch's ends
     keep their poses and joints (the goal among them), so the plan's goal comfort and efficiency
     never change.  The whole path is tried first (on the evaluate trials it never passed: the hand
-    sweeps behind the face plane part way), then ``iterations`` random stretches.  Returns (poses,
-    joints, edge costs)."""
+    sweeps behind the face plane part way), then ``iterations`` random stretches; the last ``keep`` edges
+    stay as they are.  Returns (poses, joints, edge costs)."""
     poses, joints, costs = list(poses), list(joints), list(costs)
     p = scene.params
     budget = (1.0 + tolerance) * float(sum(costs))
-    pairs = [(0, len(poses) - 1)] + [None] * iterations
+    pairs = [(0, len(poses) - 1 - keep)] + [None] * iterations
     for pair in pairs:
-        if len(poses) < 3:
+        if len(poses) - keep < 3:
             break
         if pair is None:
-            i = int(rng.integers(0, len(poses) - 2))
-            j = int(rng.integers(i + 2, len(poses)))
+            i = int(rng.integers(0, len(poses) - keep - 2))
+            j = int(rng.integers(i + 2, len(poses) - keep))
         else:
             i, j = pair
         travel = float(np.abs(np.diff(np.array(joints[i:j + 1]), axis=0)).sum())
@@ -153,26 +154,28 @@ def subdivide(check: MotionChecker, cost: CostModel, poses, joints, step: float)
 
 def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints, rng: np.random.Generator,
                    iterations: int, gain: float, step: float, rotation: float, translation: float, window: int,
-                   budget: float = math.inf, deadline: float = math.inf):
-    """Comfort refinement (our departure, issue 14 item 2; ``refine_iterations`` 0 = the paper): a local
-    search that moves a smoothed path's inner waypoints to lower its cost g with the edge comfort weighed
-    ``gain`` times gamma_C, sum d (1 + gain gamma_C J_C(mid)) (+ the joint term).  The path is first split
-    into edges of at most ``step`` (the pose metric); each iteration draws an inner waypoint and a stretch of
-    up to ``window`` waypoints on either side, turns their food poses by one random rotation (normal, sd
-    ``rotation`` [rad]) and moves them by one random offset (sd ``translation`` [m], in the mouth frame),
-    both tapering off toward the stretch's ends, re-solves their joints along the path (MotionChecker.edge,
-    with the links' C1 check and the joint step) and keeps the move when every edge passes, no joint's range
-    over the path grows past the cost model's ``range_limit``, the stretch's cost falls, and the path's g
-    under ``cost`` itself (gain 1) stays at most ``budget`` (the caller's: the plan stays the cheapest).  The start and
-    the goal never move (the goal comfort and efficiency stay what they were); stops at ``deadline``
-    (perf_counter).  Why: the search and the shortcut keep a path near the first one found, and with the
-    paper's weights the comfort part of g is about a third of it, so ce's links sweep past the face more than
-    distance only's (J_C along the motion 0.0446 against 0.0423 on 60 evaluate trials).  Measured (300
-    iterations, gain 10, the same 60 trials): 0.0401, for 21 % more joint travel and 2.3 s of plan time
-    instead of 0.35 s, so it is off by default (docs/results/README.md).  Returns (poses, joints) as arrays;
-    their edge costs under ``cost`` are the caller's."""
+                   budget: float = math.inf, deadline: float = math.inf, keep: int = 0):
+    """Comfort refinement (our departure, issue 14 item 2; ``refine_iterations`` 0 = the paper): a local search
+    that moves a smoothed path's inner waypoints to lower its cost g with the edge comfort weighed ``gain``
+    times gamma_C, sum d (1 + gain gamma_C J_C(mid)) (+ the joint term).  The path is first split into edges of
+    at most ``step`` (the pose metric); each iteration draws an inner waypoint and a stretch of up to ``window``
+    waypoints on either side, turns their food poses by one random rotation (normal, sd ``rotation`` [rad]) and
+    moves them by one random offset (sd ``translation`` [m], in the mouth frame), both tapering off toward the
+    stretch's ends, re-solves their joints along the path (MotionChecker.edge, with the links' C1 check and the
+    joint step) and keeps the move when every edge passes, no joint's range over the path grows past the cost
+    model's ``range_limit``, the stretch's cost falls, and the path's g under ``cost`` itself (gain 1) stays at
+    most ``budget`` (the caller's: the plan stays the cheapest).  The start and the goal never move (the goal
+    comfort and efficiency stay what they were); stops at ``deadline`` (perf_counter), and the last ``keep``
+    edges (a straight final approach) stay as they are.  Why: the search and the shortcut keep a path near the
+    first one found, and with the paper's weights the comfort part of g is about a third of it, so ce's links
+    sweep past the face more than distance only's (J_C along the motion 0.0446 against 0.0423 on 60 evaluate
+    trials).  Measured (300 iterations, gain 10, the same 60 trials): 0.0401, for 21 % more joint travel and 2.3
+    s of plan time instead of 0.35 s, so it is off by default (docs/results/README.md).  Returns (poses, joints)
+    as arrays; their edge costs under ``cost`` are the caller's."""
     given = list(poses), list(joints)
-    poses, joints = subdivide(check, cost, *given, step)
+    cut = len(given[0]) - keep
+    poses, joints = subdivide(check, cost, given[0][:cut], given[1][:cut], step)
+    poses, joints = poses + given[0][cut:], joints + given[1][cut:]
 
     def both(t_a, q_a, t_b, q_b) -> tuple[float, float]:  # (g under cost, g with the gain): one ray cast
         d, j, extra = cost.edge_terms(comfort, t_a, q_a, t_b, q_b)
@@ -188,11 +191,11 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
         total = float(sum(plain))
     n = len(poses)
     for _ in range(iterations):
-        if n < 3 or time.perf_counter() > deadline:
+        if n - keep < 3 or time.perf_counter() > deadline:
             break
-        i = int(rng.integers(1, n - 1))
+        i = int(rng.integers(1, n - keep - 1))
         w = int(rng.integers(0, window + 1))
-        lo, hi = max(1, i - w), min(n - 2, i + w)
+        lo, hi = max(1, i - w), min(n - keep - 2, i + w)
         turn, shift = rng.normal(0.0, rotation, 3), rng.normal(0.0, translation, 3)
         new_t, new_q = [], []
         for k in range(lo, hi + 1):

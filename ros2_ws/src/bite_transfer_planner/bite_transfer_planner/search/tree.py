@@ -109,6 +109,10 @@ class HBiRRT:
         self.start = Tree(t_start, q_start)
         self.goal_trees = [Tree(g.T_mouth_food, g.q) for g in goals]
         self.t_start = np.asarray(t_start, float)
+        # approach[k]: the edges of goal tree k's straight final approach (approach_distance, our departure;
+        # 0 = none, the paper): its nodes 0..approach[k] - 1 never grow, the staging pose approach[k] does
+        self.approach = [self._add_approach(t) if cost.weighted and self.params.approach_distance > 0 else 0
+                         for t in self.goal_trees]
         # each goal's lower bound on its path's total: d(p_0, p_G) + goal terms (+ the joint term's
         # straight-line part with joint_travel_weight: sum |dq| >= |q_G - q_0|_1)
         self.goal_cost = np.array([cost.distance(t_start, g.T_mouth_food) + cost.goal_terms(g)
@@ -129,6 +133,28 @@ class HBiRRT:
         pts = np.array([t_start[:3, 3]] + [g.T_mouth_food[:3, 3] for g in goals])
         m = self.params.rrt_sample_margin
         self.box = (pts.min(axis=0) - m, pts.max(axis=0) + m)
+
+    def _add_approach(self, tree: Tree) -> int:
+        """Grow ``tree`` (only its root, the goal) by the straight motion out of the mouth along its axis
+        (+z of the mouth frame, the food's orientation kept) by approach_distance in equal edges of at most
+        approach_step, each by MotionChecker.edge; the number of edges, or 0 (and the tree as it was) when
+        one of them fails."""
+        p = self.params
+        n = max(1, int(math.ceil(p.approach_distance / p.approach_step - 1e-9)))
+        for m in range(1, n + 1):
+            t = tree.T[0].copy()
+            t[2, 3] += p.approach_distance * m / n
+            ok, q = self.check.edge(tree.T[m - 1], tree.q[m - 1], t)
+            if not ok:
+                tree.n = 1
+                return 0
+            c = self.cost.distance(tree.T[m - 1], t)
+            tree.add(t, q, m - 1, tree.g[m - 1] + c, c)
+        return n
+
+    def _locked(self, tree: Tree, k: int) -> int:
+        """How many of ``tree``'s first nodes never grow: goal tree k's approach but its staging pose."""
+        return 0 if tree is self.start else self.approach[k]
 
     # --- sampling ------------------------------------------------------------------------
     def random_pose(self, k: int) -> np.ndarray:
@@ -186,8 +212,10 @@ class HBiRRT:
     def _select(self, tree: Tree, k: int, target: np.ndarray) -> int:
         """Among the k nearest nodes to target, pick by the quality m_q (Eq. 16)."""
         d = tree.distances(target, self.cost.rotation_weight)
-        kn = min(self.params.rrt_knn, tree.n)
-        near = np.argpartition(d, kn - 1)[:kn] if tree.n > kn else np.arange(tree.n)
+        lock = self._locked(tree, k)
+        d[:lock] = np.inf
+        kn = min(self.params.rrt_knn, tree.n - lock)
+        near = np.argpartition(d, kn - 1)[:kn] if tree.n - lock > kn else np.arange(lock, tree.n)
         c = tree.g[:tree.n] + self._heuristic(tree, k)
         c_star, c_max = c[0], c.max()
         if c_max - c_star <= 1e-12:
@@ -216,11 +244,14 @@ class HBiRRT:
         t_new, _ = self._steer(tree.T[i], target)
         return self._add_edge(tree, i, t_new)
 
-    def connect(self, tree: Tree, t_target: np.ndarray, q_target: np.ndarray) -> int | None:
-        """Greedy RRT-Connect: grow ``tree`` toward t_target; the index of the node from which
-        the final edge onto the target (with its joints q_target) is valid, or None."""
+    def connect(self, tree: Tree, t_target: np.ndarray, q_target: np.ndarray, lock: int = 0) -> int | None:
+        """Greedy RRT-Connect: grow ``tree`` toward t_target from its nearest node but the first ``lock``;
+        the index of the node from which the final edge onto the target (with its joints q_target) is
+        valid, or None."""
         w = self.cost.rotation_weight
-        i = int(np.argmin(tree.distances(t_target, w)))
+        d = tree.distances(t_target, w)
+        d[:lock] = np.inf
+        i = int(np.argmin(d))
         for _ in range(self.params.rrt_connect_steps):
             t_new, reached = self._steer(tree.T[i], t_target)
             if reached:
@@ -254,11 +285,11 @@ class HBiRRT:
                 continue
             gt = self.goal_trees[k]
             ta, tb = (self.start, gt) if self.start.n <= gt.n else (gt, self.start)
-            target = self.random_pose(k) if self.rng.uniform() > 0.1 else tb.T[0]
+            target = self.random_pose(k) if self.rng.uniform() > 0.1 else tb.T[self._locked(tb, k)]
             a = self.extend(ta, k, target)
             if a is None:
                 continue
-            b = self.connect(tb, ta.T[a], ta.q[a])
+            b = self.connect(tb, ta.T[a], ta.q[a], self._locked(tb, k))
             if b is None:
                 continue
             self.connections[k] = (a, b) if ta is self.start else (b, a)
