@@ -164,7 +164,11 @@ class PlannerParams:
     # axis (+z of the mouth frame, the food's orientation kept) by approach_distance, in edges of at most
     # approach_step; the tree grows from its outer end (the staging pose) only, and the smoothing keeps those
     # edges, so the arm turns and travels sideways away from the face and comes in straight (search/tree.py).
-    # A goal whose straight approach does not pass the checks is searched as in the paper.
+    # A goal whose straight approach does not pass the checks is searched as in the paper.  Off: on 500 evaluate
+    # trials 0.10 m took ce's J_C along the motion (length-weighted) from 0.0440 to 0.0411 (lower than distance
+    # only's 0.0427 on 55 % of the trials, p 0.004) only by adding travel where J_C is low: the exposure (J_C
+    # integrated over fork travel) rose from 0.0084 to 0.0097 m, and the median joint travel from 2.99 to 3.65 rad
+    # (docs/results/README.md).
     approach_distance: float = 0.0  # [m]
     approach_step: float = 0.02     # [m]
     # Our departure (speed; False = the paper's search, every goal tree grown until connected or

@@ -72,3 +72,29 @@ def test_the_exposure_is_j_c_integrated_over_fork_travel(planned):
     length = float(np.linalg.norm(np.diff(fork, axis=0), axis=1).sum())
     assert out["comfort_exposure"] == pytest.approx(out["comfort_length"] * length, rel=1e-12)
     assert 0.0 < out["comfort_exposure"] < length
+
+
+def test_the_depth_profile_splits_the_same_motion_by_depth():
+    # bench.comfort_depth: every densified piece of an evaluate trial's plan in the bin of its fork_tip depth;
+    # over the pieces the travel is the fork path and the travel-weighted J_C is path_comfort's comfort_length
+    from bite_transfer_planner.bench.comfort_depth import DEPTH_BINS, profile, table
+    from bite_transfer_planner.evaluation.trials import REGIMES, build_trial_scene, make_trials
+
+    trial = make_trials(1, 0)[0]
+    with BitePlanner() as planner:
+        rec = profile(planner, trial, REGIMES["ce"], None)
+        assert rec["status"] == "SUCCESS"
+        scene = build_trial_scene(trial)
+        scene.use_robot(planner.robot)
+        res = planner.plan(scene, "ce", seed=trial.seed)
+        cache = ComfortCache(scene)
+        want = path_comfort(res.plan, cache)
+        cache.close()
+        scene.close()
+    assert float(rec["j"] @ rec["ds"] / rec["ds"].sum()) == pytest.approx(want["comfort_length"], rel=1e-9)
+    assert float(rec["j"] @ rec["ds"]) == pytest.approx(want["comfort_exposure"], rel=1e-9)
+    assert DEPTH_BINS[0] <= rec["z"].min() and rec["z"].max() < DEPTH_BINS[-1]
+    lines = table([rec], ["ce"], 1)
+    travel = [float(x) for x in lines[3].strip("|").split("|")[1:]]
+    assert sum(travel) == pytest.approx(rec["ds"].sum(), abs=0.001 * len(travel))  # (printed to 1 mm)
+    assert f"length-weighted) {want['comfort_length']:.4f}" in lines[-1]
