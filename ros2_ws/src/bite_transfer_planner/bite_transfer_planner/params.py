@@ -234,3 +234,37 @@ class PlannerParams:
     def with_(self, **changes) -> PlannerParams:
         """A copy with ``changes`` applied (validated)."""
         return replace(self, **changes)
+
+
+def parse_overrides(items: list[str]) -> PlannerParams | None:
+    """PlannerParams with NAME=VALUE overrides (VALUE: a number, true/false, a word, or comma-separated
+    numbers for a tuple; the command lines' ``--param``); None without any.  ValueError naming the parameter
+    on a bad one."""
+    if not items:
+        return None
+    names = {f.name for f in fields(PlannerParams)}
+    defaults = PlannerParams()
+    changes = {}
+    for item in items:
+        name, sep, text = str(item).partition("=")
+        name = name.strip()
+        if not sep or name not in names:
+            raise ValueError(f"param: need NAME=VALUE with NAME a planner parameter, got {item!r}")
+        default = getattr(defaults, name)
+        try:
+            if isinstance(default, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError
+                value = text.lower() == "true"
+            elif isinstance(default, int):
+                value = int(text)
+            elif isinstance(default, float):
+                value = float(text)
+            elif isinstance(default, tuple):
+                value = tuple(float(x) for x in text.split(","))
+            else:
+                value = text
+        except ValueError:
+            raise ValueError(f"param {name}: cannot read {text!r} as a {type(default).__name__}") from None
+        changes[name] = value
+    return defaults.with_(**changes)

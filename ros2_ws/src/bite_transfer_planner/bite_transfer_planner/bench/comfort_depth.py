@@ -103,9 +103,9 @@ def table(records: list[dict], names: list[str], n_trials: int) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from bite_transfer_planner.cli.evaluate import parse_params
     from bite_transfer_planner.evaluation.runner import run_jobs
     from bite_transfer_planner.evaluation.trials import REGIMES, make_trials
+    from bite_transfer_planner.params import parse_overrides
 
     ap = argparse.ArgumentParser(prog="python -m bite_transfer_planner.bench.comfort_depth", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     try:
-        params = parse_params(args.param)
+        params = parse_overrides(args.param)
     except ValueError as exc:
         print(f"comfort_depth: {exc}", file=sys.stderr)
         return 2

@@ -16,6 +16,7 @@ import os
 import sys
 
 from bite_transfer_planner.cli.common import add_engine_arguments, engine_from_args, standalone, use_file_backend
+from bite_transfer_planner.params import parse_overrides as parse_params  # (the name the other CLIs import)
 
 
 class EvaluateVerb:
@@ -28,6 +29,7 @@ class EvaluateVerb:
 
     def main(self, args: argparse.Namespace) -> int:
         return run(args)
+
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,43 +54,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a planner parameter (PlannerParams, e.g. roll_limit=3.14159 for the paper's free roll); "
                         "repeatable")
-
-
-def parse_params(items: list[str]):
-    """PlannerParams with NAME=VALUE overrides (VALUE: a number, true/false, a word, or comma-separated
-    numbers for a tuple); None without any.  ValueError naming the parameter on a bad one."""
-    import dataclasses
-
-    from bite_transfer_planner.params import PlannerParams
-
-    if not items:
-        return None
-    fields = {f.name: f for f in dataclasses.fields(PlannerParams)}
-    defaults = PlannerParams()
-    changes = {}
-    for item in items:
-        name, sep, text = str(item).partition("=")
-        name = name.strip()
-        if not sep or name not in fields:
-            raise ValueError(f"param: need NAME=VALUE with NAME a planner parameter, got {item!r}")
-        default = getattr(defaults, name)
-        try:
-            if isinstance(default, bool):
-                if text.lower() not in ("true", "false"):
-                    raise ValueError
-                value = text.lower() == "true"
-            elif isinstance(default, int):
-                value = int(text)
-            elif isinstance(default, float):
-                value = float(text)
-            elif isinstance(default, tuple):
-                value = tuple(float(x) for x in text.split(","))
-            else:
-                value = text
-        except ValueError:
-            raise ValueError(f"param {name}: cannot read {text!r} as a {type(default).__name__}") from None
-        changes[name] = value
-    return defaults.with_(**changes)
 
 
 def run(args) -> int:
