@@ -20,7 +20,9 @@ interpolation between them (C1). Paths get shortcut smoothing that never raises 
 the cheapest path is the plan. Budgets: ``rrt_max_iterations`` and ``rrt_timeout``;
 deterministic for a seed.  With ``rrt_goal_bound`` (our departure, on by default) an open goal
 tree is dropped once its lower bound d(p_0, p_G) + goal terms is above the cheapest raw path's
-total (an edge costs at least its d): it could not be chosen over that path.
+total (an edge costs at least its d): it could not be chosen over that path.  With ``approach_distance``
+(our departure, 0 by default; the weighted methods) each goal tree starts as the straight motion from its
+goal out along the mouth axis and grows from that motion's outer end (the staging pose) only.
 """
 
 from __future__ import annotations
