@@ -36,7 +36,6 @@ FALLBACK_NICE = -5
 RUNAWAY_SOFT = 2.0  # [s] of CPU under SCHED_FIFO without blocking: SIGXCPU, the process demoted
 RUNAWAY_HARD = 6.0  # [s] the same, the demotion never ran: the kernel's SIGKILL
 WATCH_PERIOD = 0.5  # [s] between two looks of the runaway watcher process
-_WATCHERS: list = []  # the watcher processes started here (held: not collected while they run)
 
 
 def set_fifo(priority: int) -> str:
@@ -111,7 +110,7 @@ def guard_runaway(soft: float = RUNAWAY_SOFT, hard: float = RUNAWAY_HARD,
                    f"of this process now runs under the normal policy ({how})")
 
     if watcher and os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
-        _WATCHERS.append(start_watcher(soft))  # (before the limit: the watcher does not inherit it)
+        start_watcher(soft)  # (before the limit: the watcher does not inherit it)
     try:
         signal.signal(signal.SIGXCPU, demote)
         time.sleep(0.001)  # the calling thread's count starts from a sleep, not from its import
