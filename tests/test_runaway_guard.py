@@ -39,26 +39,6 @@ print(json.dumps({"after": time.monotonic() - t0, "policy": policy(), "said": sa
 """
 
 
-# a thread other than the main one spins while the main thread waits in C (as a node's waits in rcl's wait set):
-# the kernel hands SIGXCPU to the spinning thread, and Python's handler runs only once the main thread is back
-# in Python, after the spin (it ran 3 s under SCHED_FIFO without the watcher); the watcher process demotes it
-SPIN_OFF_MAIN = r"""
-import json, os, threading, time
-from bite_transfer_core.realtime import guard_runaway, policy
-said, out, done = [], {}, threading.Event()
-print(json.dumps({"installed": guard_runaway(soft=0.3, hard=5.0, report=said.append)}), flush=True)
-def spin():
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 3.0 and os.sched_getscheduler(0) == os.SCHED_FIFO:
-        pass
-    out.update(after=time.monotonic() - t0, policy=policy())
-    done.set()
-threading.Thread(target=spin).start()
-done.wait()
-print(json.dumps({**out, "main": policy(), "said": list(said)}), flush=True)
-"""
-
-
 def _fifo_permitted() -> bool:
     return realtime(["x"], 10)[:2] == ["chrt", "-f"]
 
@@ -85,20 +65,6 @@ def test_a_spinning_real_time_thread_puts_its_process_back_under_the_normal_poli
 
 
 @needs_fifo
-def test_a_thread_that_spins_while_the_main_thread_waits_in_c_is_demoted_by_the_watcher():
-    out = subprocess.run(realtime([sys.executable, "-c", SPIN_OFF_MAIN], 10), capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 0, out.stdout + out.stderr
-    first, last = (json.loads(line) for line in out.stdout.strip().splitlines()[-2:])
-    assert first == {"installed": True}
-    assert 0.25 < last["after"] < 2.0, last  # the 0.3 s soft limit and the watcher's period (0.5 s)
-    assert last["policy"].startswith("SCHED_OTHER") and last["main"].startswith("SCHED_OTHER"), last
-    assert "[runaway_watcher] thread" in out.stderr and "ran 0." in out.stderr, out.stderr
-    # (the signal's handler ran once the main thread was back in Python, after the watcher)
-    assert last["said"] in ([], [last["said"][0]]) and all("the runaway watcher had put" in x for x in last["said"])
-
-
-@needs_fifo
 def test_a_real_time_thread_that_blocks_now_and_then_is_left_alone():
     _, last = _run(work=0.1, rest=0.002)  # 100 ms of work, then a sleep: a busy control loop
     assert last["after"] >= 2.9 and last["policy"] == "SCHED_FIFO 10" and last["said"] == [], last
@@ -117,8 +83,7 @@ def test_the_limits_are_checked():
 def test_a_node_runs_under_the_guard():
     """The watchdog's process, under SCHED_FIFO as the graph starts it: RLIMIT_RTTIME is set once
     the node is built (its import and set-up are not counted)."""
-    import psutil
-    from bite_transfer_core.realtime import RUNAWAY_HARD, RUNAWAY_SOFT, WATCH_PERIOD
+    from bite_transfer_core.realtime import RUNAWAY_HARD, RUNAWAY_SOFT
 
     exe = os.path.join(ROOT, "ros2_ws", "install", "bite_transfer_control", "lib", "bite_transfer_control",
                        "watchdog")
@@ -136,13 +101,3 @@ def test_a_node_runs_under_the_guard():
         assert proc.poll() is None, "the watchdog exited"
         assert seen == want, f"RLIMIT_RTTIME {seen}, not {want}"
         assert os.sched_getscheduler(proc.pid) == os.SCHED_FIFO  # (nothing spun: left alone)
-        # its runaway watcher: a child under the normal policy, without the limit
-        kids = [c for c in psutil.Process(proc.pid).children() if "bite_transfer_core.runaway_watcher" in
-                " ".join(c.cmdline())]
-        assert len(kids) == 1, [c.cmdline() for c in psutil.Process(proc.pid).children()]
-        watcher = kids[0]
-        assert os.sched_getscheduler(watcher.pid) == os.SCHED_OTHER
-        assert watcher.cmdline()[-3:] == [str(proc.pid), f"{RUNAWAY_SOFT:g}", f"{WATCH_PERIOD:g}"]
-        os.killpg(proc.pid, 2)  # as the supervisor stops a node: SIGINT to its group
-        assert proc.wait(30) == 0
-    assert psutil.wait_procs([watcher], timeout=5)[1] == [], "the watcher outlived its node"

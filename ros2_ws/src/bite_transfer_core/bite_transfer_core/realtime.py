@@ -12,12 +12,6 @@ clone's suite had two SCHED_FIFO 35 nodes (their executor and DDS's asynchronous
 node's ``main()`` installs it) sets RLIMIT_RTTIME: a real-time thread that runs ``soft`` s of CPU
 without once blocking makes the kernel send SIGXCPU, and the whole process goes back to the
 normal policy, said in the log; past ``hard`` s (the handler never ran) the kernel kills it.
-Python runs that handler on the main thread only, once it is back in Python; a node's main thread
-waits in rcl's wait set (C++) and the kernel hands the signal to the spinning thread, so a runaway
-there went on to ``hard`` and was killed (seen once at a browser test's graph start).  So the guard
-also starts :mod:`bite_transfer_core.runaway_watcher`, a small process under the normal policy that
-reads the real-time threads' CPU time and voluntary switches from /proc every ``WATCH_PERIOD`` s and
-demotes the process when one has run ``soft`` s without blocking; whichever is first does it.
 
     chrt -f 40 bite-transfer run bite_transfer_control watchdog      # the same from a shell
 """
@@ -27,15 +21,12 @@ from __future__ import annotations
 import os
 import resource
 import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 
 FALLBACK_NICE = -5
 RUNAWAY_SOFT = 2.0  # [s] of CPU under SCHED_FIFO without blocking: SIGXCPU, the process demoted
 RUNAWAY_HARD = 6.0  # [s] the same, the demotion never ran: the kernel's SIGKILL
-WATCH_PERIOD = 0.5  # [s] between two looks of the runaway watcher process
 
 
 def set_fifo(priority: int) -> str:
@@ -73,31 +64,20 @@ def set_normal(all_threads: bool = False) -> None:
             pass
 
 
-def policy(tid: int = 0) -> str:
-    """The policy of thread ``tid`` (0: the calling one) in words."""
-    p = os.sched_getscheduler(tid)
+def policy() -> str:
+    """This process's policy in words."""
+    p = os.sched_getscheduler(0)
     if p == os.SCHED_FIFO:
-        return f"SCHED_FIFO {os.sched_getparam(tid).sched_priority}"
-    return f"SCHED_OTHER nice {os.getpriority(os.PRIO_PROCESS, tid)}"
-
-
-def start_watcher(soft: float, period: float = WATCH_PERIOD) -> subprocess.Popen | None:
-    """The runaway watcher process for this one (its stderr this process's), or None where it cannot
-    start.  It ends by itself when this process does."""
-    try:
-        return subprocess.Popen([sys.executable, "-m", "bite_transfer_core.runaway_watcher", str(os.getpid()),
-                                 f"{soft:g}", f"{period:g}"], stdin=subprocess.DEVNULL, close_fds=True)
-    except OSError:
-        return None
+        return f"SCHED_FIFO {os.sched_getparam(0).sched_priority}"
+    return f"SCHED_OTHER nice {os.nice(0)}"
 
 
 def guard_runaway(soft: float = RUNAWAY_SOFT, hard: float = RUNAWAY_HARD,
-                  report: Callable[[str], None] | None = None, watcher: bool = True) -> bool:
-    """Install the runaway guard (module docstring): RLIMIT_RTTIME ``soft``/``hard`` [s], a SIGXCPU
-    handler that puts every thread of the process under the normal policy and calls ``report`` with
-    what happened, and (``watcher``) the runaway watcher process.  From the main thread (Python's signal
-    handlers run there).  Returns whether the limit is set (not where the platform or the hard limit
-    forbids it)."""
+                  report: Callable[[str], None] | None = None) -> bool:
+    """Install the runaway guard (module docstring): RLIMIT_RTTIME ``soft``/``hard`` [s] and a
+    SIGXCPU handler that puts every thread of the process under the normal policy and calls
+    ``report`` with what happened.  From the main thread (Python's signal handlers run there).
+    Returns whether the limit is set (not where the platform or the hard limit forbids it)."""
     if not 0.0 < soft <= hard:
         raise ValueError(f"the runaway limits must be 0 < soft <= hard, got {soft}, {hard}")
 
@@ -105,12 +85,9 @@ def guard_runaway(soft: float = RUNAWAY_SOFT, hard: float = RUNAWAY_HARD,
         was = policy()
         set_normal(all_threads=True)
         if report is not None:
-            how = "the runaway watcher had put it there" if was.startswith("SCHED_OTHER") else f"was {was}"
             report(f"a real-time thread ran {soft:g} s of CPU without blocking (a runaway): every thread "
-                   f"of this process now runs under the normal policy ({how})")
+                   f"of this process now runs under the normal policy (was {was})")
 
-    if watcher and os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
-        start_watcher(soft)  # (before the limit: the watcher does not inherit it)
     try:
         signal.signal(signal.SIGXCPU, demote)
         time.sleep(0.001)  # the calling thread's count starts from a sleep, not from its import
