@@ -215,6 +215,9 @@ class PlannerParams:
         if self.ray_centre_n < 0 or (self.ray_centre_n and self.ray_centre_n % 2 == 0):
             raise ValueError(f"ray_centre_n: must be 0 or odd (a grid centred on the mouth axis), "
                              f"got {self.ray_centre_n!r}")
+        if self.approach_distance > 0.3 or self.approach_step > 0.1:
+            raise ValueError(f"approach_distance/approach_step: at most 0.3 and 0.1 m (the start is about 0.15 m "
+                             f"from the mouth), got {self.approach_distance!r}, {self.approach_step!r}")
         if not 0.0 < self.roll_limit <= math.pi:
             raise ValueError(f"roll_limit: must be in (0, pi], got {self.roll_limit!r}")
         if self.sampler not in ("projection", "learned"):

@@ -372,6 +372,7 @@ def test_a_straight_final_approach_along_the_mouth_axis_is_planned_and_kept(plan
         plain.close()
         staged.close()
     assert straight >= 1
-    for bad in ({"approach_distance": -0.01}, {"approach_step": 0.0}):
+    for bad in ({"approach_distance": -0.01}, {"approach_step": 0.0}, {"approach_distance": 0.5},
+                {"approach_step": 0.2}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             PlannerParams(**bad)
