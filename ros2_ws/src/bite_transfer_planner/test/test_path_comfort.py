@@ -74,7 +74,7 @@ def test_the_exposure_is_j_c_integrated_over_fork_travel(planned):
     assert 0.0 < out["comfort_exposure"] < length
 
 
-def test_the_depth_profile_splits_the_same_motion_by_depth():
+def test_the_depth_profile_splits_the_same_motion_by_depth(tmp_path):
     # bench.comfort_depth: every densified piece of an evaluate trial's plan in the bin of its fork_tip depth;
     # over the pieces the travel is the fork path and the travel-weighted J_C is path_comfort's comfort_length
     from bite_transfer_planner.bench.comfort_depth import DEPTH_BINS, profile, table
@@ -98,3 +98,8 @@ def test_the_depth_profile_splits_the_same_motion_by_depth():
     travel = [float(x) for x in lines[3].strip("|").split("|")[1:]]
     assert sum(travel) == pytest.approx(rec["ds"].sum(), abs=0.001 * len(travel))  # (printed to 1 mm)
     assert f"length-weighted) {want['comfort_length']:.4f}" in lines[-1]
+    from bite_transfer_planner.bench.comfort_depth import depth_png
+
+    png = tmp_path / "depth.png"
+    depth_png(str(png), [rec], ["ce"])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000

@@ -1,7 +1,7 @@
 """Where along the motion J_C comes from: J_C and fork travel by the fork_tip's depth in front of the mouth.
 
 Run:  python -m bite_transfer_planner.bench.comfort_depth [--trials 60] [--regimes ce,distance]
-                                                           [--param NAME=VALUE ...] [--workers 2]
+                                                           [--param NAME=VALUE ...] [--workers 2] [--png PATH]
 
 Each evaluate trial (evaluation.trials, seed 0) is planned with each regime; the plan is densified as
 evaluation.path_comfort does (1 cm of fork travel, 0.05 rad of joint motion) and every piece between two samples
@@ -58,6 +58,22 @@ def _fmt(v: float | None) -> str:
     return "-" if v is None else f"{v:.3f}"
 
 
+def binned(records: list[dict], name: str) -> tuple[dict, list, list, list]:
+    """({trial: record} of the regime's plans, then per depth bin: J_C (travel-weighted), fork travel per trial
+    [m] and the offset from the axis [m]; None where no plan passes the bin)."""
+    edges = np.array(DEPTH_BINS)
+    recs = {r["trial"]: r for r in records if r["regime"] == name and "j" in r}
+    jc, travel, off = [], [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = [(r["j"][k], r["ds"][k], r["r"][k]) for r in recs.values() for k in [(r["z"] >= a) & (r["z"] < b)]]
+        ds = np.concatenate([s[1] for s in sel]) if sel else np.zeros(0)
+        w = float(ds.sum())
+        jc.append(float(np.concatenate([s[0] for s in sel]) @ ds / w) if w > 0 else None)
+        off.append(float(np.concatenate([s[2] for s in sel]) @ ds / w) if w > 0 else None)
+        travel.append(w / max(len(recs), 1))
+    return recs, jc, travel, off
+
+
 def table(records: list[dict], names: list[str], n_trials: int) -> list[str]:
     """The printed lines (module docstring)."""
     from scipy.stats import wilcoxon
@@ -67,17 +83,8 @@ def table(records: list[dict], names: list[str], n_trials: int) -> list[str]:
     lines = [head + " |", "|---|" + "---|" * (len(edges) - 1)]
     per = {}
     for name in names:
-        recs = {r["trial"]: r for r in records if r["regime"] == name and "j" in r}
+        recs, jc, travel, off = binned(records, name)
         per[name] = recs
-        jc, travel, off = [], [], []
-        for a, b in zip(edges[:-1], edges[1:]):
-            sel = [(r["j"][k], r["ds"][k], r["r"][k]) for r in recs.values()
-                   for k in [(r["z"] >= a) & (r["z"] < b)]]
-            ds = np.concatenate([s[1] for s in sel]) if sel else np.zeros(0)
-            w = float(ds.sum())
-            jc.append(float(np.concatenate([s[0] for s in sel]) @ ds / w) if w > 0 else None)
-            off.append(float(np.concatenate([s[2] for s in sel]) @ ds / w) if w > 0 else None)
-            travel.append(w / max(len(recs), 1))
         lines.append(f"| {name}: J_C | " + " | ".join(_fmt(v) for v in jc) + " |")
         lines.append(f"| {name}: fork travel per trial [m] | " + " | ".join(_fmt(v) for v in travel) + " |")
         lines.append(f"| {name}: offset from the axis [m] | " + " | ".join(_fmt(v) for v in off) + " |")
@@ -102,6 +109,35 @@ def table(records: list[dict], names: list[str], n_trials: int) -> list[str]:
     return lines
 
 
+def depth_png(path: str, records: list[dict], names: list[str], title: str = "") -> None:
+    """A PNG of :func:`binned` per regime, one column per depth bin: J_C (top) and the fork travel per trial
+    (bottom)."""
+    import matplotlib.pyplot as plt
+
+    edges = np.array(DEPTH_BINS) * 100.0
+    x = np.arange(len(edges) - 1)
+    labels = [f"{a:+.0f}..{b:+.0f}" for a, b in zip(edges[:-1], edges[1:])]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    w = 0.8 / max(len(names), 1)
+    for i, name in enumerate(names):
+        _, jc, travel, _ = binned(records, name)
+        ok = [k for k, v in enumerate(jc) if v is not None]
+        top.plot(x[ok], [jc[k] for k in ok], "o-", label=name)
+        bottom.bar(x - 0.4 + w * (i + 0.5), np.array(travel) * 100.0, width=w, label=name)
+    top.set_ylabel("J_C (travel-weighted)")
+    top.set_title(title or "J_C and fork travel by the fork tip's depth in front of the mouth")
+    top.grid(alpha=0.3)
+    top.legend()
+    bottom.set_ylabel("fork travel per trial [cm]")
+    bottom.set_xlabel("fork tip depth z in front of the face plane [cm]")
+    bottom.set_xticks(x, labels)
+    bottom.grid(alpha=0.3, axis="y")
+    bottom.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     from bite_transfer_planner.evaluation.runner import run_jobs
     from bite_transfer_planner.evaluation.trials import REGIMES, make_trials
@@ -114,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--regimes", default="ce,distance")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--png", default="", help="also write the profile as a PNG here")
     args = ap.parse_args(argv)
     names = [n.strip() for n in args.regimes.split(",") if n.strip()]
     unknown = [n for n in names if n not in REGIMES]
@@ -130,6 +167,12 @@ def main(argv: list[str] | None = None) -> int:
     records, _ = run_jobs(jobs, args.workers, desc="plans", fn=profile,
                           lost=lambda job, lost: {"trial": job[0].index, "regime": job[1].name, "status": "LOST"})
     print("\n".join(table(records, names, args.trials)))
+    if args.png:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        depth_png(args.png, records, names, f"{args.trials} evaluate trials " + " ".join(args.param))
+        print(f"wrote {args.png}")
     return 0
 
 
