@@ -28,7 +28,7 @@ def profile(planner, trial, regime, params) -> dict:
     values when it failed)."""
     from bite_transfer_planner.costs.comfort import ComfortCache
     from bite_transfer_planner.costs.model import Weights
-    from bite_transfer_planner.evaluation.path_comfort import densify
+    from bite_transfer_planner.evaluation.path_comfort import samples
     from bite_transfer_planner.evaluation.trials import build_trial_scene
 
     scene = build_trial_scene(trial, params)
@@ -41,8 +41,7 @@ def profile(planner, trial, regime, params) -> dict:
             return out
         cache = ComfortCache(scene)
         try:
-            poses, joints, fork, _ = densify(res.plan)
-            j = np.array([cache.cost(t, q) for t, q in zip(poses, joints)])
+            j, fork, _ = samples(res.plan, cache)
         finally:
             cache.close()
         m = fork @ scene.T_mouth_base[:3, :3].T + scene.T_mouth_base[:3, 3]

@@ -61,10 +61,16 @@ def _weighted_mean(values: np.ndarray, x: np.ndarray) -> float | None:
     return float(np.sum(0.5 * (values[1:] + values[:-1]) * dx) / total)
 
 
+def samples(plan, comfort, fork_step: float = FORK_STEP, joint_step: float = JOINT_STEP):
+    """(J_C (S,), fork_tip positions (S, 3) in the base frame, times (S,)) at the poses of :func:`densify`;
+    ``comfort`` a ComfortCache of the plan's scene."""
+    poses, joints, fork, times = densify(plan, fork_step, joint_step)
+    return np.array([comfort.cost(t, qq) for t, qq in zip(poses, joints)]), fork, times
+
+
 def path_comfort(plan, comfort, fork_step: float = FORK_STEP, joint_step: float = JOINT_STEP) -> dict:
     """The dict of the module docstring; ``comfort`` a ComfortCache of the plan's scene."""
-    poses, joints, fork, times = densify(plan, fork_step, joint_step)
-    j = np.array([comfort.cost(t, qq) for t, qq in zip(poses, joints)])
+    j, fork, times = samples(plan, comfort, fork_step, joint_step)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fork, axis=0), axis=1))])
     length = _weighted_mean(j, arc)
     timed = _weighted_mean(j, times)
