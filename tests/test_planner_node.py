@@ -9,6 +9,7 @@ plans, /bite_plan and the markers, the latest /food_geometry and /mouth_state, a
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -281,8 +282,11 @@ def test_latest_food_and_mouth_are_used(node):
     remaps = ["-r", "__node:=planner_topics", "-r", f"/plan_bite:={ns}/plan_bite",
               "-r", f"/food_geometry:={ns}/food_geometry", "-r", f"/mouth_state:={ns}/mouth_state",
               "-r", f"/bite_plan:={ns}/bite_plan", "-r", f"/bite_plan/markers:={ns}/bite_plan/markers"]
-    with process(planner_argv(*remaps)) as proc:
+    # (what this test adds to the module's node goes when it ends, however it ends: a failed try's mouth timer left
+    # publishing made its rerun see a /mouth_state before any was published)
+    with process(planner_argv(*remaps)) as proc, contextlib.ExitStack() as cleanup:
         client = wait_for(node, node.create_client(PlanBite, f"{ns}/plan_bite"), proc)
+        cleanup.callback(node.destroy_client, client)
         empty = PlanBite.Request(food=FoodGeometry(), mouth=MouthState())
         resp = call(node, client, empty)
         assert Status(resp.status) is Status.INVALID_REQUEST
@@ -293,10 +297,13 @@ def test_latest_food_and_mouth_are_used(node):
         t_bm = make_transform(np.eye(3), [0.0, 0.04, -0.03]) @ scene.T_base_mouth @ turn([0, 1, 0], 10.0)
         mouth = MouthModel(0.06, 0.05, scene.params.mouth_depth)
         food_pub = node.create_publisher(FoodGeometry, f"{ns}/food_geometry", LATCHED)
+        cleanup.callback(node.destroy_publisher, food_pub)
         food_pub.publish(conv.food_to_msg(scene.food, scene.T_fork_food))
         mouth_pub = node.create_publisher(MouthState, f"{ns}/mouth_state", QoSProfile(depth=1))
+        cleanup.callback(node.destroy_publisher, mouth_pub)
         mouth_msg = conv.mouth_to_msg(mouth, t_bm)
         timer = node.create_timer(0.05, lambda: mouth_pub.publish(mouth_msg))
+        cleanup.callback(node.destroy_timer, timer)
         deadline = time.monotonic() + 10.0
         while True:  # until the node has both messages
             resp = call(node, client, empty)
@@ -340,6 +347,7 @@ def test_latest_food_and_mouth_are_used(node):
         old_msg = conv.mouth_to_msg(mouth, t_bm)
         old_msg.header.stamp = (node.get_clock().now() - rclpy.duration.Duration(seconds=3.0)).to_msg()
         timer = node.create_timer(0.05, lambda: mouth_pub.publish(old_msg))
+        cleanup.callback(node.destroy_timer, timer)
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -351,6 +359,7 @@ def test_latest_food_and_mouth_are_used(node):
         # ... and a fresh one is used again.
         node.destroy_timer(timer)
         timer = node.create_timer(0.05, lambda: mouth_pub.publish(mouth_msg))
+        cleanup.callback(node.destroy_timer, timer)
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
