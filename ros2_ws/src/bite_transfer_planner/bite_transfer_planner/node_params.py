@@ -155,6 +155,8 @@ PLANNER_PARAMETERS: tuple[ParamDef, ...] = (
        range=Range(0, 20)),
     _p("refine_tolerance", "the comfort refinement keeps the path's g within (1 + this) times the smoothed path's "
        "(and the plan the cheapest)", range=Range(0.0, 10.0, "[]")),
+    _p("refine_joint_growth", "the comfort refinement keeps the path's joint travel sum |dq| within (1 + this) times "
+       "the smoothed path's", range=Range(0.0, 10.0, "[]")),
     _p("approach_distance", "a straight final approach (0 = the paper): the weighted methods' goal trees start with "
        "the straight motion from the goal out along the mouth axis by this, the search grows from its outer end "
        "and the smoothing keeps it", "m", range=Range(0.0, 0.3, "[]")),

@@ -146,19 +146,21 @@ class PlannerParams:
     # Comfort that shapes the path (issue 14 item 2; our departure, 0 iterations = the paper, and off): the
     # chosen plan's inner waypoints are moved by a local search that lowers g with the edge comfort weighed
     # refine_comfort_gain times gamma_C (search/smoothing.comfort_refine), for the methods with gamma_C > 0.
-    # The start and the goal stay, so the goal comfort and efficiency do not change.  Off: on 60 evaluate
-    # trials 300 iterations took ce's J_C along the motion from 0.0446 to 0.0401 (distance only 0.0423, but
-    # ce lower on only 50 % of the trials) for a median joint travel of 3.64 rad against 3.00 and plan times
-    # of 2.3 s against 0.35 s (docs/results/README.md).
+    # The start and the goal stay, so the goal comfort and efficiency do not change.  Off by default for its
+    # plan time; refine_iterations=400 with the defaults below is the setting measured on 500 evaluate trials
+    # (docs/results/table3_refined_500_trials.md, docs/results/README.md).
     refine_iterations: int = 0
-    refine_comfort_gain: float = 10.0
+    refine_comfort_gain: float = 30.0
     refine_step: float = 0.025       # [m, pose metric] the path is split into edges of at most this first
     refine_rotation: float = 0.08    # [rad] sd of a move's rotation of the food poses
     refine_translation: float = 0.004  # [m] sd of a move's offset
-    refine_window: int = 2           # a move takes up to this many waypoints on either side along
+    refine_window: int = 10          # a move takes up to this many waypoints on either side along
     # the refined path's g (the method's own, gain 1) stays within (1 + this) of the smoothed path's, and below
     # the next plan's total less the goal terms (the plan stays the cheapest)
     refine_tolerance: float = 0.1
+    # the refined path's joint travel sum |dq| stays within (1 + this) of the smoothed path's (a calmer arm:
+    # without it 200 iterations took ce's median joint travel from 2.99 to 3.57 rad on 500 trials)
+    refine_joint_growth: float = 0.1
     # A straight final approach along the mouth axis (issue 14 item 2; our departure, 0 = the paper): for the
     # weighted methods each goal tree starts with the straight motion from the goal out of the mouth along its
     # axis (+z of the mouth frame, the food's orientation kept) by approach_distance, in edges of at most
@@ -207,7 +209,7 @@ class PlannerParams:
                      "joint_travel_weight", "joint_range_limit", "calm_slack", "goal_ik_pull",
                      "joint_shortcut_iterations", "joint_shortcut_tolerance", "refine_iterations",
                      "refine_comfort_gain", "refine_rotation", "refine_translation", "refine_window",
-                     "refine_tolerance", "approach_distance"]:
+                     "refine_tolerance", "refine_joint_growth", "approach_distance"]:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be non-negative, got {getattr(self, name)!r}")
         if not 0.0 < self.cap_half_angle <= math.pi / 2:

@@ -273,7 +273,7 @@ def plan_bite(scene: Scene, method: str, weights: Weights, seed: int = 0, timeou
                                            np.random.default_rng((seed, best.goal_index, 2)), params.refine_iterations,
                                            params.refine_comfort_gain, params.refine_step, params.refine_rotation,
                                            params.refine_translation, params.refine_window, budget, deadline,
-                                           rrt.approach[best.goal_index])
+                                           rrt.approach[best.goal_index], params.refine_joint_growth)
             plans[0] = make_plan(scene, method, cost, rrt.comfort, goalset.goals[best.goal_index], best.goal_index,
                                  poses, joints)
         timings["planning"] = time.perf_counter() - t_plan

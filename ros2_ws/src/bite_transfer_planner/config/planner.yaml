@@ -118,7 +118,7 @@ planner:
     # comfort shapes the path (0 = off, the paper): moves of the chosen plan's inner waypoints that lower g with the edge comfort weighed refine_comfort_gain times gamma_C (methods with gamma_C > 0; the start and the goal stay); in [0, 100000]
     refine_iterations: 0
     # the comfort refinement weighs the edge comfort this times gamma_C; in [0, 1000]
-    refine_comfort_gain: 10.0
+    refine_comfort_gain: 30.0
     # the comfort refinement first splits the path into edges of at most this (pose metric) [m]; in [0.001, 1]
     refine_step: 0.025
     # sd of a comfort refinement move's rotation of the food poses [rad]; in [0, 1]
@@ -126,9 +126,11 @@ planner:
     # sd of a comfort refinement move's offset [m]; in [0, 0.05]
     refine_translation: 0.004
     # a comfort refinement move takes up to this many waypoints on either side along; in [0, 20]
-    refine_window: 2
+    refine_window: 10
     # the comfort refinement keeps the path's g within (1 + this) times the smoothed path's (and the plan the cheapest); in [0, 10]
     refine_tolerance: 0.1
+    # the comfort refinement keeps the path's joint travel sum |dq| within (1 + this) times the smoothed path's; in [0, 10]
+    refine_joint_growth: 0.1
     # a straight final approach (0 = the paper): the weighted methods' goal trees start with the straight motion from the goal out along the mouth axis by this, the search grows from its outer end and the smoothing keeps it [m]; in [0, 0.3]
     approach_distance: 0.0
     # the straight final approach's edges are at most this long [m]; in [0.001, 0.1]

@@ -307,15 +307,18 @@ def test_calm_slack_takes_the_free_plan_when_it_is_far_cheaper(planner):
 
 
 def test_the_comfort_refinement_lowers_j_c_along_the_motion_and_keeps_the_goal(planner):
-    # refine_iterations (0 by default, the paper; 300 here): the chosen plan's inner waypoints move to lower g
-    # with the edge comfort weighed refine_comfort_gain times; the start, the goal and its costs stay, every
-    # edge stays valid, and J_C along the densified motion (evaluation.path_comfort) falls
+    # refine_iterations (0 by default, the paper; 400 here, the setting of docs/results): the chosen plan's inner
+    # waypoints move to lower g with the edge comfort weighed refine_comfort_gain times; the start, the goal and
+    # its costs stay, every edge stays valid, the joint travel grows by at most refine_joint_growth, and J_C
+    # along the densified motion (evaluation.path_comfort) falls
     from bite_transfer_planner.evaluation.path_comfort import path_comfort
     from bite_transfer_planner.evaluation.trials import TABLE_II, build_trial_scene, make_trials
 
+    growth = PlannerParams().refine_joint_growth
+    assert 0 < growth <= 0.1
     for trial in make_trials(5, 0)[::2]:  # evaluate trials 0, 2 and 4
         out = {}
-        for n in (0, 300):
+        for n in (0, 400):
             scene = build_trial_scene(trial, PlannerParams(refine_iterations=n))
             r = planner.plan(scene, "ce", Weights(*TABLE_II), seed=trial.seed)
             assert r.status is Status.SUCCESS, r.message
@@ -325,17 +328,40 @@ def test_the_comfort_refinement_lowers_j_c_along_the_motion_and_keeps_the_goal(p
             out[n] = (r.plan, path_comfort(r.plan, cache)["comfort_length"])
             cache.close()
             scene.close()
-        (plain, j0), (refined, j1) = out[0], out[300]
+        (plain, j0), (refined, j1) = out[0], out[400]
+        travel = [float(np.abs(np.diff(p.joints, axis=0)).sum()) for p in (plain, refined)]
         print(f"trial {trial.index}: J_C along the motion {j0:.4f} -> {j1:.4f}, {len(plain.joints)} -> "
-              f"{len(refined.joints)} waypoints")
+              f"{len(refined.joints)} waypoints, joint travel {travel[0]:.2f} -> {travel[1]:.2f} rad")
         assert refined.goal_index == plain.goal_index
         np.testing.assert_allclose(refined.food_poses[[0, -1]], plain.food_poses[[0, -1]], atol=1e-12)
         np.testing.assert_allclose(refined.joints[[0, -1]], plain.joints[[0, -1]], atol=1e-12)
         assert (refined.comfort_cost, refined.efficiency_cost) == (plain.comfort_cost, plain.efficiency_cost)
         assert j1 < j0 - 0.001
+        assert travel[1] <= travel[0] * (1 + growth) + 1e-9
         assert float(np.ptp(refined.joints, axis=0).max()) <= PlannerParams().joint_range_limit + 1e-9
     with pytest.raises(ValueError, match="refine_comfort_gain"):
         PlannerParams(refine_comfort_gain=-1.0)
+    with pytest.raises(ValueError, match="refine_joint_growth"):
+        PlannerParams(refine_joint_growth=-0.1)
+
+
+def test_the_comfort_refinement_keeps_joint_range_limit_where_splitting_the_path_would_break_it(planner):
+    # evaluate trial 390: splitting the smoothed path into refine_step edges solves IK for new waypoints, and
+    # there joint 7 turned 1.63 rad, past joint_range_limit (1.5), which the refinement did not check (its moves
+    # are checked); now the path as given is refined instead
+    from bite_transfer_planner.evaluation.trials import TABLE_II, build_trial_scene, make_trials
+
+    trial = make_trials(391, 0)[390]
+    params = PlannerParams(refine_iterations=200, refine_window=6, refine_joint_growth=10.0)
+    scene = build_trial_scene(trial, params)
+    try:
+        r = planner.plan(scene, "ce", Weights(*TABLE_II), seed=trial.seed)
+        assert r.status is Status.SUCCESS, r.message
+        ok, why = verify_plan(scene, r.plan)
+        assert ok, why
+        assert float(np.ptp(r.plan.joints, axis=0).max()) <= params.joint_range_limit + 1e-9
+    finally:
+        scene.close()
 
 
 def test_a_straight_final_approach_along_the_mouth_axis_is_planned_and_kept(planner):

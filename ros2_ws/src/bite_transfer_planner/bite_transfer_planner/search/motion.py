@@ -68,6 +68,23 @@ class MotionChecker:
                     return False
         return True
 
+    def step_ok(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
+        """IK continuity: no joint changes by more than max_joint_step from q_a to q_b."""
+        if np.max(np.abs(np.asarray(q_b) - np.asarray(q_a))) > self.params.max_joint_step:
+            self.failures["joint_step"] += 1
+            return False
+        return True
+
+    def solve(self, q_a: np.ndarray, t_b: np.ndarray):
+        """q_b for the food pose t_b by IK from q_a (local) within the joint step, or None: the cheap part of
+        :meth:`edge`, for a caller that checks the whole edge (``edge`` with q_b) later."""
+        self.n_ik += 1
+        res = self.scene.ik(t_b, q_a, local=True)
+        if not res.success:
+            self.failures["ik"] += 1
+            return None
+        return res.q if self.step_ok(q_a, res.q) else None
+
     def edge(self, t_a, q_a, t_b, q_b=None):
         """(ok, q_b): validity of the motion from (t_a, q_a) to t_b; IK for q_b if not given."""
         self.n_edges += 1

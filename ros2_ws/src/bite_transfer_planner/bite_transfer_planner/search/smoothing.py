@@ -154,24 +154,28 @@ def subdivide(check: MotionChecker, cost: CostModel, poses, joints, step: float)
 
 def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints, rng: np.random.Generator,
                    iterations: int, gain: float, step: float, rotation: float, translation: float, window: int,
-                   budget: float = math.inf, deadline: float = math.inf, keep: int = 0):
+                   budget: float = math.inf, deadline: float = math.inf, keep: int = 0,
+                   joint_growth: float = math.inf):
     """Comfort refinement (our departure, issue 14 item 2; ``refine_iterations`` 0 = the paper): a local search
     that moves a smoothed path's inner waypoints to lower its cost g with the edge comfort weighed ``gain``
     times gamma_C, sum d (1 + gain gamma_C J_C(mid)) (+ the joint term).  The path is first split into edges of
-    at most ``step`` (the pose metric); each iteration draws an inner waypoint and a stretch of up to ``window``
-    waypoints on either side, turns their food poses by one random rotation (normal, sd ``rotation`` [rad]) and
-    moves them by one random offset (sd ``translation`` [m], in the mouth frame), both tapering off toward the
-    stretch's ends, re-solves their joints along the path (MotionChecker.edge, with the links' C1 check and the
-    joint step) and keeps the move when every edge passes, no joint's range over the path grows past the cost
-    model's ``range_limit``, the stretch's cost falls, and the path's g under ``cost`` itself (gain 1) stays at
-    most ``budget`` (the caller's: the plan stays the cheapest).  The start and the goal never move (the goal
-    comfort and efficiency stay what they were); stops at ``deadline`` (perf_counter), and the last ``keep``
-    edges (a straight final approach) stay as they are.  Why: the search and the shortcut keep a path near the
-    first one found, and with the paper's weights the comfort part of g is about a third of it, so ce's links
-    sweep past the face more than distance only's (J_C along the motion 0.0446 against 0.0423 on 60 evaluate
-    trials).  Measured (300 iterations, gain 10, the same 60 trials): 0.0401, for 21 % more joint travel and 2.3
-    s of plan time instead of 0.35 s, so it is off by default (docs/results/README.md).  Returns (poses, joints)
-    as arrays; their edge costs under ``cost`` are the caller's."""
+    at most ``step`` (the pose metric; the path as given when that split costs more than ``budget``, turns a
+    joint past ``range_limit`` or moves the joints more than ``joint_growth`` allows); each iteration draws an
+    inner waypoint and a stretch of up to ``window`` waypoints on either side, turns their food poses by one
+    random rotation (normal, sd ``rotation`` [rad]) and moves them by one random offset (sd ``translation`` [m],
+    in the mouth frame), both tapering off toward the stretch's ends, and re-solves their joints along the path
+    by IK within the joint step (MotionChecker.solve).  The move is kept when no joint's range over the path
+    grows past the cost model's ``range_limit``, the path's joint travel sum |dq| stays within (1 +
+    ``joint_growth``) of the given path's, the stretch's cost falls, the path's g under ``cost`` itself (gain 1)
+    stays at most ``budget`` (the caller's: the plan stays the cheapest), and then every edge of the stretch
+    passes the whole edge check (MotionChecker.edge: the rigid bodies' projection check and the links' C1
+    check; done last, for the moves that pay only: the same moves are kept as when each edge is checked first,
+    in less time).  The start and the goal never move (the goal comfort and efficiency stay what they were);
+    stops at ``deadline`` (perf_counter), and the last ``keep`` edges (a straight final approach) stay as they
+    are.  Why: the search and the shortcut keep a path near the first one found, and with the paper's weights
+    the comfort part of g is about a third of it, so ce's links sweep past the face more than distance only's
+    (J_C along the motion 0.0440 against 0.0427 on 500 evaluate trials).  Measured: docs/results/README.md.
+    Returns (poses, joints) as arrays; their edge costs under ``cost`` are the caller's."""
     given = list(poses), list(joints)
     cut = len(given[0]) - keep
     poses, joints = subdivide(check, cost, given[0][:cut], given[1][:cut], step)
@@ -184,12 +188,21 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
     pairs = [both(poses[m], joints[m], poses[m + 1], joints[m + 1]) for m in range(len(poses) - 1)]
     plain, costs = [c for c, _ in pairs], [c for _, c in pairs]
     total = float(sum(plain))
-    if total > budget:  # (the split path's midpoints cost more than the budget allows: the path as given)
+    def joint_travel(qs) -> float:  # [rad] sum |dq|
+        return float(np.abs(np.diff(np.asarray(qs, float), axis=0)).sum())
+
+    travel_cap = joint_travel(given[1]) * (1.0 + joint_growth)  # [rad] the refined path's joint travel at most
+    if (total > budget or (cost.range_limit and not range_ok(joints, cost.range_limit))
+            or joint_travel(joints) > travel_cap):
+        # (the split path's midpoints cost more than the budget allows, or its new waypoints' IK turns a joint
+        # past range_limit or moves the joints more than joint_growth allows: the path as given)
         poses, joints = given
         pairs = [both(poses[m], joints[m], poses[m + 1], joints[m + 1]) for m in range(len(poses) - 1)]
         plain, costs = [c for c, _ in pairs], [c for _, c in pairs]
         total = float(sum(plain))
     n = len(poses)
+    steps = [float(np.abs(np.asarray(joints[m + 1]) - np.asarray(joints[m])).sum()) for m in range(n - 1)]
+    travel = float(sum(steps))
     for _ in range(iterations):
         if n - keep < 3 or time.perf_counter() > deadline:
             break
@@ -203,20 +216,29 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
             t = np.array(poses[k], float)
             t[:3, :3] = rotvec_to_matrix(turn * f) @ t[:3, :3]
             t[:3, 3] = t[:3, 3] + shift * f
-            ok, q = check.edge(new_t[-1] if new_t else poses[lo - 1], new_q[-1] if new_q else joints[lo - 1], t)
-            if not ok:
+            q = check.solve(new_q[-1] if new_q else joints[lo - 1], t)  # (IK and the joint step only, first)
+            if q is None:
                 break
             new_t.append(t)
             new_q.append(q)
-        if len(new_t) < hi - lo + 1 or not check.edge(new_t[-1], new_q[-1], poses[hi + 1], joints[hi + 1])[0]:
+        if len(new_t) < hi - lo + 1 or not check.step_ok(new_q[-1], joints[hi + 1]):
             continue
         if cost.range_limit and not range_ok(joints[:lo] + new_q + joints[hi + 1:], cost.range_limit):
             continue
         ct, cq = [poses[lo - 1]] + new_t + [poses[hi + 1]], [joints[lo - 1]] + new_q + [joints[hi + 1]]
+        moved = [float(np.abs(cq[m + 1] - cq[m]).sum()) for m in range(len(cq) - 1)]
+        if travel - sum(steps[lo - 1:hi + 1]) + sum(moved) > travel_cap:
+            continue
         cand = [both(ct[m], cq[m], ct[m + 1], cq[m + 1]) for m in range(len(ct) - 1)]
         after = total - sum(plain[lo - 1:hi + 1]) + sum(c for c, _ in cand)
-        if sum(c for _, c in cand) < sum(costs[lo - 1:hi + 1]) and after <= budget:
-            poses[lo:hi + 1], joints[lo:hi + 1] = new_t, new_q
-            plain[lo - 1:hi + 1], costs[lo - 1:hi + 1] = [c for c, _ in cand], [c for _, c in cand]
-            total = after
+        if not (sum(c for _, c in cand) < sum(costs[lo - 1:hi + 1]) and after <= budget):
+            continue
+        # a move that pays: only now the whole edge check (the rigid bodies' projection check, the links' C1 check)
+        if not all(check.edge(ct[m], cq[m], ct[m + 1], cq[m + 1])[0] for m in range(len(ct) - 1)):
+            continue
+        poses[lo:hi + 1], joints[lo:hi + 1] = new_t, new_q
+        plain[lo - 1:hi + 1], costs[lo - 1:hi + 1] = [c for c, _ in cand], [c for _, c in cand]
+        steps[lo - 1:hi + 1] = moved
+        travel = float(sum(steps))
+        total = after
     return np.array(poses), np.array(joints)
