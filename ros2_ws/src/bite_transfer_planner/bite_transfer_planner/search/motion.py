@@ -94,14 +94,10 @@ class MotionChecker:
             self.failures["rigid"] += 1
             return False, None
         if q_b is None:
-            self.n_ik += 1
-            res = self.scene.ik(t_b, q_a, local=True)
-            if not res.success:
-                self.failures["ik"] += 1
+            q_b = self.solve(q_a, t_b)
+            if q_b is None:
                 return False, None
-            q_b = res.q
-        if np.max(np.abs(q_b - q_a)) > self.params.max_joint_step:
-            self.failures["joint_step"] += 1
+        elif not self.step_ok(q_a, q_b):
             return False, None
         if not self.links_ok(q_a, q_b):
             self.failures["links"] += 1

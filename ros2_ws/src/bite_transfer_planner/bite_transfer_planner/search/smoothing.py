@@ -152,6 +152,11 @@ def subdivide(check: MotionChecker, cost: CostModel, poses, joints, step: float)
     return out_t, out_q
 
 
+def _joint_steps(joints) -> list[float]:
+    """sum |dq| [rad] of each edge of a path's joints (L, 7)."""
+    return np.abs(np.diff(np.asarray(joints, float), axis=0)).sum(axis=1).tolist()
+
+
 def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints, rng: np.random.Generator,
                    iterations: int, gain: float, step: float, rotation: float, translation: float, window: int,
                    budget: float = math.inf, deadline: float = math.inf, keep: int = 0,
@@ -188,12 +193,9 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
     pairs = [both(poses[m], joints[m], poses[m + 1], joints[m + 1]) for m in range(len(poses) - 1)]
     plain, costs = [c for c, _ in pairs], [c for _, c in pairs]
     total = float(sum(plain))
-    def joint_travel(qs) -> float:  # [rad] sum |dq|
-        return float(np.abs(np.diff(np.asarray(qs, float), axis=0)).sum())
-
-    travel_cap = joint_travel(given[1]) * (1.0 + joint_growth)  # [rad] the refined path's joint travel at most
+    travel_cap = float(sum(_joint_steps(given[1]))) * (1.0 + joint_growth)  # [rad] the refined path's at most
     if (total > budget or (cost.range_limit and not range_ok(joints, cost.range_limit))
-            or joint_travel(joints) > travel_cap):
+            or float(sum(_joint_steps(joints))) > travel_cap):
         # (the split path's midpoints cost more than the budget allows, or its new waypoints' IK turns a joint
         # past range_limit or moves the joints more than joint_growth allows: the path as given)
         poses, joints = given
@@ -201,7 +203,7 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
         plain, costs = [c for c, _ in pairs], [c for _, c in pairs]
         total = float(sum(plain))
     n = len(poses)
-    steps = [float(np.abs(np.asarray(joints[m + 1]) - np.asarray(joints[m])).sum()) for m in range(n - 1)]
+    steps = _joint_steps(joints)  # [rad] sum |dq| of each edge
     travel = float(sum(steps))
     for _ in range(iterations):
         if n - keep < 3 or time.perf_counter() > deadline:
@@ -226,7 +228,7 @@ def comfort_refine(check: MotionChecker, cost: CostModel, comfort, poses, joints
         if cost.range_limit and not range_ok(joints[:lo] + new_q + joints[hi + 1:], cost.range_limit):
             continue
         ct, cq = [poses[lo - 1]] + new_t + [poses[hi + 1]], [joints[lo - 1]] + new_q + [joints[hi + 1]]
-        moved = [float(np.abs(cq[m + 1] - cq[m]).sum()) for m in range(len(cq) - 1)]
+        moved = _joint_steps(cq)
         if travel - sum(steps[lo - 1:hi + 1]) + sum(moved) > travel_cap:
             continue
         cand = [both(ct[m], cq[m], ct[m + 1], cq[m + 1]) for m in range(len(ct) - 1)]
